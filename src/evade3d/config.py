@@ -1,0 +1,137 @@
+"""Validated configuration models: one per component, nested in a scenario.
+
+Every key is in SI units and radians, except keys whose name ends in ``_deg``.
+Defaults are the values of Kim 2022, Section 7. Unknown keys, wrong types,
+non-finite numbers and out-of-range values are errors (see ``scenario.py``
+for how they are reported with the file and key path).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
+
+Real = Annotated[float, Strict(), Field(allow_inf_nan=False)]
+Positive = Annotated[float, Strict(), Field(gt=0.0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Strict(), Field(ge=0.0, allow_inf_nan=False)]
+Probability = Annotated[float, Strict(), Field(ge=0.0, le=1.0, allow_inf_nan=False)]
+PositiveInt = Annotated[int, Strict(), Field(ge=1)]
+Vec3 = tuple[Real, Real, Real]
+Size3 = tuple[Positive, Positive, Positive]
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+
+
+class Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class VehicleConfig(Model):
+    """Initial state and hardware limits, Eqs. (4)–(6), (17), (28)."""
+
+    position: Vec3 = (0.0, 50.0, 10.0)
+    velocity: Vec3 = (0.0, 6.3, 0.0)
+    min_speed: Positive = 1.2
+    max_speed: Positive = 12.75
+    max_accel: Positive = 2.0
+    max_turn_rate: Positive = 1.2
+    safety_radius: Positive = 10.0
+    collision_radius: Positive = 5.0
+    process_noise: NonNegative = 1.0
+
+    @model_validator(mode="after")
+    def _check(self) -> VehicleConfig:
+        if self.min_speed > self.max_speed:
+            raise ValueError(
+                f"min_speed = {self.min_speed} exceeds max_speed = {self.max_speed}"
+            )
+        if self.collision_radius > self.safety_radius:
+            raise ValueError(
+                f"collision_radius = {self.collision_radius} exceeds "
+                f"safety_radius = {self.safety_radius}"
+            )
+        return self
+
+
+class GoalConfig(Model):
+    position: Vec3 = (0.0, 500.0, 50.0)
+    tolerance: Positive = 10.0
+    designated_depth: Real | None = None
+
+
+class SonarConfig(Model):
+    """Forward-looking 3D sonar, Section 7 and Eq. (29)."""
+
+    range: Positive = 120.0
+    horizontal_fov_deg: Annotated[float, Strict(), Field(gt=0.0, le=360.0)] = 180.0
+    vertical_fov_deg: Annotated[float, Strict(), Field(gt=0.0, le=180.0)] = 180.0
+    horizontal_rays: PositiveInt = 10
+    vertical_rays: PositiveInt = 10
+    noise_std: NonNegative = 0.05
+    detection_rate: Probability = 0.95
+
+    @property
+    def horizontal_fov(self) -> float:
+        return math.radians(self.horizontal_fov_deg)
+
+    @property
+    def vertical_fov(self) -> float:
+        return math.radians(self.vertical_fov_deg)
+
+
+class ControllerConfig(Model):
+    """Sections 4–6. ``icp_*`` beyond the paper's Th_ICP and k_d are choices of this project."""
+
+    method: Literal["paper"] = "paper"
+    perception: Literal["paper"] = "paper"
+    horizon_steps: PositiveInt = 80  # k_p
+    grid: PositiveInt = 10  # N
+    max_collision_count: Annotated[int, Strict(), Field(ge=0)] = 100  # maxColNum
+    icp_min_points: Annotated[int, Strict(), Field(ge=3)] = 10  # Th_ICP
+    icp_lag_steps: PositiveInt = 2  # k_d
+    icp_max_iterations: PositiveInt = 30
+    icp_tolerance: Positive = 1e-4  # m, stop when the transform changes less
+    max_obstacle_speed: Positive = 6.0  # m/s
+
+
+class BoxConfig(Model):
+    shape: Literal["box"]
+    center: Vec3
+    size: Size3
+    velocity: Vec3 = ZERO3
+
+
+class CylinderConfig(Model):
+    """Vertical cylinder; ``center`` is the middle of its axis."""
+
+    shape: Literal["cylinder"]
+    center: Vec3
+    radius: Positive
+    height: Positive
+    velocity: Vec3 = ZERO3
+
+
+class SphereConfig(Model):
+    shape: Literal["sphere"]
+    center: Vec3
+    radius: Positive
+    velocity: Vec3 = ZERO3
+
+
+ObstacleConfig = Annotated[
+    BoxConfig | CylinderConfig | SphereConfig, Field(discriminator="shape")
+]
+
+
+class ScenarioConfig(Model):
+    name: Annotated[str, Field(min_length=1)]
+    description: str = ""
+    dt: Positive = 1.0
+    max_time: Positive = 300.0
+    seed: Annotated[int, Strict(), Field(ge=0)] = 0
+    vehicle: VehicleConfig = VehicleConfig()
+    goal: GoalConfig = GoalConfig()
+    sonar: SonarConfig = SonarConfig()
+    controller: ControllerConfig = ControllerConfig()
+    obstacles: list[ObstacleConfig]
