@@ -48,13 +48,17 @@ def yaw_pitch(v: ArrayLike) -> tuple[float, float]:
 
 
 def angle_between(v1: ArrayLike, v2: ArrayLike) -> float:
-    """A(v1, v2) = acos(v1·v2 / (‖v1‖‖v2‖)), clipped to [−1, 1]; 0 if either is zero."""
+    """A(v1, v2) = acos(v1·v2 / (‖v1‖‖v2‖)); 0 if either is zero.
+
+    Computed as atan2(‖v1 × v2‖, v1·v2), the same angle without acos's loss of
+    precision near 0 and π.
+    """
     a = np.asarray(v1, dtype=float)
     b = np.asarray(v2, dtype=float)
     na, nb = np.linalg.norm(a), np.linalg.norm(b)
     if na == 0.0 or nb == 0.0:
         return 0.0
-    return float(np.arccos(np.clip(np.dot(a, b) / (na * nb), -1.0, 1.0)))
+    return float(np.arctan2(np.linalg.norm(np.cross(a, b)), np.dot(a, b)))
 
 
 def segment_point_distance(a: ArrayLike, b: ArrayLike, points: ArrayLike) -> FloatArray:

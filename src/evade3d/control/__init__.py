@@ -1,0 +1,1 @@
+"""The reactive controller: limits, Lemma 1, candidate search, goal seeking."""
