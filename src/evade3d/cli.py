@@ -1,0 +1,136 @@
+"""The ``evade3d`` command: thin commands over the library.
+
+Exit status: 0 when every run reached its goal without collision, 1 when any did not,
+2 on bad input or usage (one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib import resources
+from pathlib import Path
+
+from evade3d import __version__
+from evade3d.errors import Evade3dError
+
+PAPER_SCENARIOS = ("paper-1", "paper-2", "paper-3")
+EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def bundled_scenario(name: str) -> Path:
+    """Path of a scenario file shipped with the package (``paper-1`` ...)."""
+    path = Path(str(resources.files("evade3d") / "scenarios" / f"{name}.toml"))
+    if not path.is_file():
+        raise UsageError(f"no bundled scenario named {name!r}")
+    return path
+
+
+def _seeds(base: int, count: int) -> list[int]:
+    return [base + i for i in range(count)]
+
+
+def _run(paths: list[Path], seed: int | None, seeds: int, out: Path, figures: bool) -> int:
+    from evade3d.results import write_episode
+    from evade3d.scenario import load_scenario
+    from evade3d.sim import simulate
+
+    scenarios = [load_scenario(p) for p in paths]  # validate all before running any
+    rows, failed = [], False
+    for sc in scenarios:
+        for s in _seeds(sc.seed if seed is None else seed, seeds):
+            ep = simulate(sc, seed=s)
+            run_dir = out / sc.name / f"seed-{s}"
+            write_episode(ep, run_dir)
+            if figures:
+                from evade3d.plots import save_figures
+
+                save_figures(ep, run_dir)
+            sm = ep.summary()
+            failed |= not (ep.reached_goal and not ep.collided)
+            rows.append(sm)
+    _print_table(rows)
+    print(f"results in {out}")
+    return EXIT_FAILED_RUN if failed else EXIT_OK
+
+
+def _print_table(rows: list[dict]) -> None:
+    head = (
+        f"{'scenario':<16} {'seed':>5} {'outcome':<10} {'time_to_goal':>12} "
+        f"{'min_clearance':>13} {'violations':>10} {'wall_s':>7}"
+    )
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        ttg = "-" if r["time_to_goal"] is None else f"{r['time_to_goal']:.0f}"
+        mc = "-" if r["min_clearance"] is None else f"{r['min_clearance']:.2f}"
+        print(
+            f"{r['scenario']:<16} {r['seed']:>5} {r['outcome']:<10} {ttg:>12} {mc:>13} "
+            f"{r['limit_violations']:>10} {r['wall_time']:>7.3f}"
+        )
+
+
+def _check(paths: list[Path]) -> int:
+    from evade3d.scenario import load_scenario
+
+    for p in paths:
+        sc = load_scenario(p)
+        print(f"ok: {p} ({sc.name}, {len(sc.obstacles)} obstacles)")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="evade3d", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"evade3d {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def add_run_options(p: argparse.ArgumentParser, default_out: str) -> None:
+        p.add_argument(
+            "--seed", type=int, default=None, help="first seed (default: the scenario's own seed)"
+        )
+        p.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
+        p.add_argument("--out", type=Path, default=Path(default_out), help="output folder")
+        p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+    run = sub.add_parser("run", help="simulate scenario files")
+    run.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.toml")
+    add_run_options(run, "runs")
+    demo = sub.add_parser("demo", help="run the paper's three scenarios, with figures")
+    add_run_options(demo, "runs/demo")
+    check = sub.add_parser("check", help="validate scenario files only")
+    check.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.toml")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        if getattr(args, "seeds", 1) < 1:
+            raise UsageError(f"evade3d {args.command}: --seeds must be >= 1, got {args.seeds}")
+        if args.command == "check":
+            return _check(args.scenarios)
+        paths = (
+            args.scenarios
+            if args.command == "run"
+            else [bundled_scenario(n) for n in PAPER_SCENARIOS]
+        )
+        return _run(paths, args.seed, args.seeds, args.out, not args.no_figures)
+    except (UsageError, Evade3dError) as exc:
+        print(f"evade3d: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"evade3d: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

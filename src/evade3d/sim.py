@@ -1,0 +1,186 @@
+"""The closed loop of Eq. (4) with the process noise of Eq. (28), and its result."""
+
+from __future__ import annotations
+
+import math
+import time as wallclock
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from evade3d.config import ScenarioConfig
+from evade3d.control.controller import BRANCHES, Evader
+from evade3d.control.limits import VehicleLimits, limit_violations
+from evade3d.geometry import FloatArray, segment_point_distance, yaw_pitch
+from evade3d.sonar import Sonar
+from evade3d.world import World
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One simulated run. Per-step arrays have one row per control step k; ``positions``
+    has one more row (the final position).
+
+    time : (K,) s; positions : (K+1, 3) m; commands : (K, 3) m/s, the velocity flown
+    from step k to k+1, with its speed, yaw and pitch : (K,); sensed_distance : (K,) m to
+    the closest sensed point (nan when none); clearance : (K,) m, the true minimum
+    distance to an obstacle surface along the step's segment; branch : (K,) str;
+    collision_count : (K,); obstacle_velocity : (K, 3), v_O used by the controller;
+    points : (P, 3) every sensed objectPoint, with points_step and points_obstacle : (P,).
+    """
+
+    scenario: ScenarioConfig
+    seed: int
+    time: FloatArray
+    positions: FloatArray
+    commands: FloatArray
+    speed: FloatArray
+    yaw: FloatArray
+    pitch: FloatArray
+    sensed_distance: FloatArray
+    clearance: FloatArray
+    branch: np.ndarray
+    collision_count: np.ndarray
+    obstacle_velocity: FloatArray
+    limit_violation_count: np.ndarray
+    points: FloatArray
+    points_step: np.ndarray
+    points_obstacle: np.ndarray
+    reached_goal: bool
+    collided: bool
+    time_to_goal: float | None
+    wall_time: float
+
+    @property
+    def steps(self) -> int:
+        return len(self.time)
+
+    @property
+    def outcome(self) -> str:
+        return "collision" if self.collided else "goal" if self.reached_goal else "timeout"
+
+    @property
+    def min_clearance(self) -> float:
+        return float(self.clearance.min()) if self.steps else math.inf
+
+    @property
+    def path_length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary; what ``summary.json`` holds."""
+        branches = {b: int(np.count_nonzero(self.branch == b)) for b in BRANCHES}
+        return {
+            "scenario": self.scenario.name,
+            "seed": self.seed,
+            "outcome": self.outcome,
+            "reached_goal": self.reached_goal,
+            "collided": self.collided,
+            "min_clearance": self.min_clearance if math.isfinite(self.min_clearance) else None,
+            "time_to_goal": self.time_to_goal,
+            "steps": self.steps,
+            "path_length": self.path_length,
+            "limit_violations": int(self.limit_violation_count.sum()),
+            "branches": branches,
+            "wall_time": self.wall_time,
+        }
+
+
+def process_noise(rng: np.random.Generator, strength: float) -> FloatArray:
+    """Eq. (28): (rand(3) − 0.5)·n_p, uniform in a cube of side n_p."""
+    return (rng.random(3) - 0.5) * strength
+
+
+def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
+    """Run the scenario in closed loop from its start until goal, collision or max_time.
+
+    seed : root of the run's randomness (defaults to the scenario's ``seed``); the sonar
+    and the process noise draw from two generators spawned from ``SeedSequence(seed)``.
+    """
+    seed = scenario.seed if seed is None else int(seed)
+    sonar_rng, process_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)
+    )
+    world = World.from_configs(scenario.obstacles)
+    sonar = Sonar(scenario.sonar)
+    veh = scenario.vehicle
+    evader = Evader(veh, scenario.controller, scenario.dt, scenario.goal.designated_depth)
+    limits = VehicleLimits.from_config(veh)
+    dt = scenario.dt
+    goal = np.array(scenario.goal.position)
+    n_max = math.ceil(scenario.max_time / dt - 1e-9)
+
+    positions = np.empty((n_max + 1, 3))
+    commands = np.empty((n_max, 3))
+    sensed = np.full(n_max, np.nan)
+    clearance = np.empty(n_max)
+    branch = np.empty(n_max, dtype=object)
+    counts = np.empty(n_max, dtype=np.int64)
+    v_obs = np.empty((n_max, 3))
+    violations = np.zeros(n_max, dtype=np.int64)
+    pts, pts_step, pts_obs = [], [], []
+
+    q = np.array(veh.position, dtype=float)
+    v = np.array(veh.velocity, dtype=float)
+    psi, theta = yaw_pitch(v) if np.linalg.norm(v) > 0 else yaw_pitch(goal - q)
+    positions[0] = q
+    reached = collided = False
+    time_to_goal = None
+    start = wallclock.perf_counter()
+    k = 0
+    while k < n_max:
+        t = k * dt
+        ping = sonar.ping(world, q, psi, theta, t, sonar_rng)
+        cmd, rec = evader.step(t, q, v, ping.points, goal)
+        q_next = q + cmd * dt + process_noise(process_rng, veh.process_noise)  # Eq. (28)
+
+        commands[k] = cmd
+        branch[k] = rec.branch
+        counts[k] = rec.collision_count
+        v_obs[k] = rec.obstacle_velocity
+        violations[k] = len(limit_violations(v, cmd, limits, dt))
+        if len(ping.points):
+            sensed[k] = float(np.linalg.norm(ping.points - q, axis=1).min())
+            pts.append(ping.points)
+            pts_step.append(np.full(len(ping.points), k))
+            pts_obs.append(ping.obstacle_ids)
+        clearance[k] = world.min_distance_along(q, q_next, t, t + dt)[0]
+        positions[k + 1] = q_next
+        k += 1
+        if clearance[k - 1] < veh.collision_radius:
+            collided = True
+            break
+        if segment_point_distance(q, q_next, goal[None, :])[0] <= scenario.goal.tolerance:
+            reached, time_to_goal = True, k * dt
+            break
+        q, v = q_next, cmd
+        if np.linalg.norm(v) > 0:
+            psi, theta = yaw_pitch(v)
+    wall = wallclock.perf_counter() - start
+
+    speed = np.linalg.norm(commands[:k], axis=1)
+    yp = np.array([yaw_pitch(c) for c in commands[:k]]).reshape(-1, 2)
+    return Episode(
+        scenario=scenario,
+        seed=seed,
+        time=np.arange(k) * dt,
+        positions=positions[: k + 1].copy(),
+        commands=commands[:k].copy(),
+        speed=speed,
+        yaw=yp[:, 0].copy(),
+        pitch=yp[:, 1].copy(),
+        sensed_distance=sensed[:k].copy(),
+        clearance=clearance[:k].copy(),
+        branch=branch[:k].astype(str),
+        collision_count=counts[:k].copy(),
+        obstacle_velocity=v_obs[:k].copy(),
+        limit_violation_count=violations[:k].copy(),
+        points=np.concatenate(pts) if pts else np.empty((0, 3)),
+        points_step=np.concatenate(pts_step) if pts else np.empty(0, dtype=np.int64),
+        points_obstacle=np.concatenate(pts_obs) if pts else np.empty(0, dtype=np.int64),
+        reached_goal=reached,
+        collided=collided,
+        time_to_goal=time_to_goal,
+        wall_time=wall,
+    )

@@ -1,0 +1,108 @@
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+from evade3d.config import ScenarioConfig, SphereConfig
+from evade3d.results import read_trajectory, write_episode
+from evade3d.sim import process_noise, simulate
+
+
+def small_scenario(**kw) -> ScenarioConfig:
+    base = dict(
+        name="small",
+        max_time=120.0,
+        obstacles=[SphereConfig(shape="sphere", center=(0.0, 250.0, 30.0), radius=20.0)],
+    )
+    base.update(kw)
+    return ScenarioConfig(**base)
+
+
+def test_same_seed_same_trajectory_bit_for_bit(tmp_path):
+    sc = small_scenario()
+    a, b = simulate(sc, seed=5), simulate(sc, seed=5)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.commands, b.commands)
+    fa = write_episode(a, tmp_path / "a")["trajectory"].read_bytes()
+    fb = write_episode(b, tmp_path / "b")["trajectory"].read_bytes()
+    assert hashlib.sha256(fa).digest() == hashlib.sha256(fb).digest()
+    c = simulate(sc, seed=6)
+    assert not np.array_equal(a.positions, c.positions)
+
+
+def test_summary_matches_summary_json(tmp_path):
+    ep = simulate(small_scenario(), seed=1)
+    files = write_episode(ep, tmp_path)
+    on_disk = json.loads(files["summary"].read_text())
+    assert on_disk == json.loads(json.dumps(ep.summary()))
+    for key in ("scenario", "seed", "reached_goal", "collided", "min_clearance",
+                "time_to_goal", "steps", "path_length", "limit_violations", "wall_time"):
+        assert key in on_disk
+
+
+def test_trajectory_file_round_trips(tmp_path):
+    ep = simulate(small_scenario(), seed=2)
+    tr = read_trajectory(write_episode(ep, tmp_path)["trajectory"])
+    np.testing.assert_array_equal(tr["x"], ep.positions[:, 0])
+    np.testing.assert_array_equal(tr["vy"][:-1], ep.commands[:, 1])
+    assert list(tr["branch"][:-1]) == list(ep.branch)
+
+
+def test_free_water_goes_straight_to_goal():
+    sc = small_scenario(obstacles=[])
+    ep = simulate(sc, seed=0)
+    assert ep.reached_goal and not ep.collided
+    assert set(ep.branch) <= {"goal", "max-turn"}
+    assert ep.summary()["min_clearance"] is None
+    assert ep.summary()["limit_violations"] == 0
+    # ends within tolerance of the goal, at the last segment
+    assert ep.time_to_goal == ep.steps * sc.dt
+
+
+def test_collision_detected_along_segment_with_no_avoidance_possible():
+    # an obstacle too close to avoid at full speed: the run must end in a collision
+    sc = small_scenario(
+        vehicle={"velocity": (0.0, 12.0, 0.0), "process_noise": 0.0},
+        obstacles=[SphereConfig(shape="sphere", center=(0.0, 85.0, 10.0), radius=20.0)],
+        sonar={"detection_rate": 0.0},
+    )
+    ep = simulate(sc, seed=0)
+    assert ep.collided and not ep.reached_goal
+    assert ep.clearance[-1] < sc.vehicle.collision_radius
+    assert ep.outcome == "collision"
+
+
+def test_mid_segment_graze_counts_as_collision():
+    # the vehicle passes through a thin sphere between two samples
+    sc = small_scenario(
+        dt=1.0,
+        vehicle={"velocity": (0.0, 12.0, 0.0), "process_noise": 0.0},
+        obstacles=[SphereConfig(shape="sphere", center=(0.0, 56.0, 10.0), radius=1.0)],
+        sonar={"detection_rate": 0.0},
+    )
+    ep = simulate(sc, seed=0)
+    # samples at y = 50, 62, ... are >5 m away from the sphere surface; the segment is not
+    assert ep.collided
+    assert ep.steps == 1
+
+
+def test_timeout_when_goal_unreachable_in_time():
+    ep = simulate(small_scenario(obstacles=[], max_time=5.0), seed=0)
+    assert not ep.reached_goal and not ep.collided and ep.outcome == "timeout"
+    assert ep.steps == 5
+
+
+def test_process_noise_is_a_cube_of_side_np():
+    rng = np.random.default_rng(0)
+    draws = np.array([process_noise(rng, 2.0) for _ in range(2000)])
+    assert np.all(np.abs(draws) <= 1.0)
+    assert np.abs(draws).max() > 0.95
+    assert np.abs(draws.mean(axis=0)).max() < 0.1
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_paper_scenarios_never_violate_limits(paper_scenarios, n):
+    ep = simulate(paper_scenarios[n], seed=0)
+    assert ep.summary()["limit_violations"] == 0
+    assert np.all(ep.speed <= paper_scenarios[n].vehicle.max_speed + 1e-9)
