@@ -33,6 +33,13 @@ def bin_centres(fov: float, n: int) -> FloatArray:
     return -fov / 2.0 + (np.arange(n) + 0.5) * fov / n
 
 
+def _position(position: ArrayLike) -> FloatArray:
+    q = np.asarray(position, dtype=np.float64)
+    if q.shape != (3,) or not np.all(np.isfinite(q)):
+        raise InputError(f"position must be a finite (3,) vector, got {q.tolist()}")
+    return q
+
+
 def _readonly(a: NDArray) -> NDArray:
     a.setflags(write=False)
     return a
@@ -142,9 +149,7 @@ class Sonar:
         """
         if not isinstance(rng, np.random.Generator):
             raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        q = np.asarray(position, dtype=np.float64)
-        if q.shape != (3,) or not np.all(np.isfinite(q)):
-            raise InputError(f"position must be a finite (3,) vector, got {q!r}")
+        q = _position(position)
         cfg = self.config
         dirs = self.directions(psi, theta)
         ranges, ids = world.ray_cast(q, dirs, t, cfg.range)
@@ -184,7 +189,7 @@ class Sonar:
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise InputError(f"points must have shape (n, 3), got {pts.shape}")
         cfg = self.config
-        body = (pts - np.asarray(position, dtype=np.float64)) @ rot_yaw_pitch(psi, theta)
+        body = (pts - _position(position)) @ rot_yaw_pitch(psi, theta)  # rows r(ψ, θ)ᵀ·(p − q)
         horiz = np.hypot(body[:, 0], body[:, 1])
         azimuth = np.arctan2(body[:, 1], body[:, 0])
         elevation = np.arctan2(-body[:, 2], horiz)
