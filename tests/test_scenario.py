@@ -657,6 +657,12 @@ def test_scenario_from_dict_errors_name_the_source() -> None:
         scenario_from_dict({})
 
 
+def test_integer_too_large_for_a_float_is_reported() -> None:
+    with pytest.raises(ScenarioError, match=r"^<dict>: dt: .*integer 1000") as info:
+        scenario_from_dict({"name": "x", "obstacles": [], "dt": 10**400})
+    assert "\n" not in str(info.value) and len(str(info.value)) < 120
+
+
 def test_parse_scenario_default_path() -> None:
     with pytest.raises(ScenarioError, match=r"^<string>: TOML syntax error"):
         parse_scenario("= 1")

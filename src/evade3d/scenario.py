@@ -30,16 +30,15 @@ import typing
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
 import tomli_w
 from pydantic import BaseModel, ValidationError
 
 from evade3d.config import (
-    BoxConfig,
-    CylinderConfig,
     ScenarioConfig,
-    SphereConfig,
 )
 from evade3d.errors import ScenarioError
+from evade3d.world import ObstacleConfig, obstacle_from_config
 
 __all__ = [
     "MAX_FILE_BYTES",
@@ -306,9 +305,11 @@ def _translate(err: Mapping[str, Any]) -> tuple[str, str]:
     value = _describe_value(inp)
     shown = _show(inp)
 
-    if kind in _BOUNDS or kind == "finite_number":
-        if isinstance(inp, float) and not math.isfinite(inp):
-            return key, f"must be a finite number, got {shown}"
+    if kind == "finite_number" or (
+        kind in _BOUNDS and isinstance(inp, float) and not math.isfinite(inp)
+    ):
+        return key, f"must be a finite number, got {shown}"
+    if kind in _BOUNDS:
         name, op = _BOUNDS[kind]
         return key, f"must be {op} {ctx.get(name)}, got {shown}"
     if kind == "extra_forbidden":
@@ -445,33 +446,10 @@ def _tuple_length(annotation: Any) -> int | None:
     return None
 
 
-# ---------------------------------------------------------------------------
-# Step 4: geometry at t = 0
-# ---------------------------------------------------------------------------
-
-
-def _signed_distance(
-    obstacle: BoxConfig | CylinderConfig | SphereConfig, p: Sequence[float]
-) -> float:
+def _signed_distance(obstacle: ObstacleConfig, p: Sequence[float]) -> float:
     """Signed distance from ``p`` to the obstacle surface at t = 0: negative inside, m."""
-    dx, dy, dz = (p[i] - obstacle.center[i] for i in range(3))
-    if isinstance(obstacle, SphereConfig):
-        return math.sqrt(dx * dx + dy * dy + dz * dz) - obstacle.radius
-    if isinstance(obstacle, CylinderConfig):  # vertical axis, center at its middle
-        radial = math.hypot(dx, dy) - obstacle.radius
-        axial = abs(dz) - 0.5 * obstacle.height
-        return _sdf_from_excess((radial, axial))
-    if isinstance(obstacle, BoxConfig):  # axis-aligned
-        excess = tuple(abs(d) - 0.5 * s for d, s in zip((dx, dy, dz), obstacle.size, strict=True))
-        return _sdf_from_excess(excess)
-    raise TypeError(f"unknown obstacle type {type(obstacle).__name__}")
-
-
-def _sdf_from_excess(excess: Sequence[float]) -> float:
-    """Box-style SDF: per-axis excess over the half extent -> true signed distance."""
-    outside = math.sqrt(sum(max(e, 0.0) ** 2 for e in excess))
-    inside = min(max(excess), 0.0)
-    return outside + inside
+    shape = obstacle_from_config(obstacle)
+    return float(shape.signed_distance(np.array([p], dtype=float), 0.0)[0])
 
 
 # ---------------------------------------------------------------------------
