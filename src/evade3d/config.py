@@ -43,9 +43,7 @@ class VehicleConfig(Model):
     @model_validator(mode="after")
     def _check(self) -> VehicleConfig:
         if self.min_speed > self.max_speed:
-            raise ValueError(
-                f"min_speed = {self.min_speed} exceeds max_speed = {self.max_speed}"
-            )
+            raise ValueError(f"min_speed = {self.min_speed} exceeds max_speed = {self.max_speed}")
         if self.collision_radius > self.safety_radius:
             raise ValueError(
                 f"collision_radius = {self.collision_radius} exceeds "
@@ -83,8 +81,9 @@ class SonarConfig(Model):
 class ControllerConfig(Model):
     """Sections 4–6. ``icp_*`` beyond the paper's Th_ICP and k_d are choices of this project."""
 
-    method: Literal["paper"] = "paper"
-    perception: Literal["paper"] = "paper"
+    method: Literal["paper"] = "paper"  # decision rule (control/)
+    perception: Literal["paper"] = "paper"  # obstacle motion (perception/)
+    implementation: Literal["reference"] = "reference"  # Lemma 1 checker (control/safety.py)
     horizon_steps: PositiveInt = 80  # k_p
     grid: PositiveInt = 10  # N
     max_collision_count: Annotated[int, Strict(), Field(ge=0)] = 100  # maxColNum
@@ -119,9 +118,7 @@ class SphereConfig(Model):
     velocity: Vec3 = ZERO3
 
 
-ObstacleConfig = Annotated[
-    BoxConfig | CylinderConfig | SphereConfig, Field(discriminator="shape")
-]
+ObstacleConfig = Annotated[BoxConfig | CylinderConfig | SphereConfig, Field(discriminator="shape")]
 
 
 class ScenarioConfig(Model):

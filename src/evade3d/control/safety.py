@@ -85,3 +85,53 @@ def is_safe(
         max_count=0,
     )
     return bool(count[0] == 0)
+
+
+class LemmaChecker:
+    """The non-collision requirement for one step's points, for many candidates.
+
+    The literal reference: every candidate against every point. Faster checkers
+    subclass it and must decide the same (``tests/control/test_fast.py``).
+
+    position : (3,); points : (n, 3); point_velocities : (n, 3); radii : (n,) the
+    near-collision radius r per point (inflated where the velocity is uncertain);
+    horizon : k_p·dt in s; max_count : maxColNum.
+    """
+
+    name = "reference"
+
+    def __init__(
+        self,
+        position: FloatArray,
+        points: FloatArray,
+        point_velocities: FloatArray,
+        radii: FloatArray,
+        horizon: float,
+        max_count: int,
+    ) -> None:
+        self.position = position
+        self.points = points
+        self.point_velocities = point_velocities
+        self.radii = radii
+        self.horizon = horizon
+        self.max_count = max_count
+
+    def counts(self, candidates: FloatArray) -> np.ndarray:
+        """col() of Algorithm 4 for each candidate (capped at maxColNum + 1)."""
+        m, n = len(candidates), len(self.points)
+        if n == 0:
+            return np.zeros(m, dtype=np.int64)
+        rel = self.points - self.position
+        r2 = self.radii * self.radii
+        out = np.empty(m, dtype=np.int64)
+        step = max(1, _CHUNK_ELEMENTS // n)
+        for lo in range(0, m, step):
+            c = candidates[lo : lo + step]
+            disp = (c[:, None, :] - self.point_velocities[None, :, :]) * self.horizon
+            out[lo : lo + step] = (segment_clearance_sq(rel, disp) <= r2).sum(axis=1)
+        return np.minimum(out, self.max_count + 1)
+
+    def first_safe(self, candidates: FloatArray) -> int | None:
+        """Index of the first candidate that meets the requirement for every point."""
+        hits = np.flatnonzero(self.counts(candidates) == 0)
+        return int(hits[0]) if len(hits) else None

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike
 from evade3d.config import ControllerConfig
 from evade3d.errors import InputError
 from evade3d.perception._validate import FloatArray, as_int, as_points, as_real
+from evade3d.perception.base import Perceived
 from evade3d.perception.icp import IcpResult, robust_icp
 
 
@@ -163,3 +164,27 @@ class PaperVelocityEstimator:
 def _frozen(a: FloatArray) -> FloatArray:
     a.setflags(write=False)
     return a
+
+
+class PaperPerception:
+    """``perception = "paper"``: every point moves at the one whole-cloud v_O, radius r."""
+
+    def __init__(self, config: ControllerConfig, safety_radius: float) -> None:
+        self.estimator = PaperVelocityEstimator.from_config(config)
+        self.safety_radius = float(safety_radius)
+
+    def reset(self) -> None:
+        self.estimator.reset()
+
+    def update(
+        self, time: float, position: FloatArray, psi: float, theta: float, points: FloatArray
+    ) -> Perceived:
+        est = self.estimator.update(time, points)
+        n = len(points)
+        return Perceived(
+            points=points,
+            velocities=np.broadcast_to(est.velocity, (n, 3)),
+            radii=np.full(n, self.safety_radius),
+            velocity=est.velocity,
+            status=str(est.status),
+        )

@@ -1,0 +1,50 @@
+"""What a decision method sees at one step, and what it returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from evade3d.config import ControllerConfig
+from evade3d.control.limits import SpeedWindow, VehicleLimits
+from evade3d.control.safety import LemmaChecker
+from evade3d.geometry import FloatArray
+
+
+@dataclass(frozen=True)
+class Situation:
+    """One step's inputs to a decision method (all inertial frame, SI units).
+
+    points : (n, 3), point_velocities : (n, 3) the assumed v_O of each point,
+    point_radii : (n,) r per point. psi, theta : heading of the current velocity.
+    depth_preference : +1 dive first, −1 climb first, 0 none (Sec. 5.3).
+    """
+
+    time: float
+    position: FloatArray
+    velocity: FloatArray
+    goal: FloatArray
+    points: FloatArray
+    point_velocities: FloatArray
+    point_radii: FloatArray
+    psi: float
+    theta: float
+    window: SpeedWindow
+    turn_limit: float  # α·dt
+    horizon: float  # k_p·dt
+    depth_preference: int
+    limits: VehicleLimits
+    config: ControllerConfig
+    dt: float
+    checker: LemmaChecker
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A method's command and why. ``collision_count`` is col() of the command."""
+
+    command: FloatArray
+    branch: str
+    collision_count: int
+    candidates_checked: int
+    details: dict[str, Any] = field(default_factory=dict)
