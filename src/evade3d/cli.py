@@ -108,7 +108,15 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_options(demo, "runs/demo")
     check = sub.add_parser("check", help="validate scenario files only")
     check.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.toml")
+    for register in _command_modules():
+        register(sub)
     return parser
+
+
+def _command_modules():
+    """``register(subparsers)`` of the commands that live in their own modules; each
+    sets ``func(args) -> exit status`` on its parser. Imports stay inside ``func``."""
+    return []
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         if getattr(args, "seeds", 1) < 1:
             raise UsageError(f"evade3d {args.command}: --seeds must be >= 1, got {args.seeds}")
+        if hasattr(args, "func"):
+            return args.func(args)
         if args.command == "check":
             return _check(args.scenarios)
         paths = (
