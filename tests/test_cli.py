@@ -101,3 +101,13 @@ def test_missing_file_and_usage_errors_exit_2(tmp_path):
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
     res = run_cli("frobnicate")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_demo_runs_the_three_paper_scenarios_with_figures(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for n in (1, 2, 3):
+        d = tmp_path / f"paper-{n}" / "seed-0"
+        assert all((d / f).stat().st_size > 10_000 for f in
+                   ("top_view.png", "view_3d.png", "state.png"))
+        assert f"paper-{n}" in out

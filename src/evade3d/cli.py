@@ -1,7 +1,9 @@
 """The ``evade3d`` command: thin commands over the library.
 
-Exit status: 0 when every run reached its goal without collision, 1 when any did not,
-2 on bad input or usage (one line on stderr, no traceback).
+Exit status of ``run``: 0 when every run reached its goal without collision, 1 when
+any did not, 2 on bad input or usage (one line on stderr, no traceback). ``demo``
+exits 0 once its runs and figures are written, whatever their outcome (the table
+shows it).
 """
 
 from __future__ import annotations
@@ -133,7 +135,9 @@ def main(argv: list[str] | None = None) -> int:
             if args.command == "run"
             else [bundled_scenario(n) for n in PAPER_SCENARIOS]
         )
-        return _run(paths, args.seed, args.seeds, args.out, not args.no_figures)
+        status = _run(paths, args.seed, args.seeds, args.out, not args.no_figures)
+        # demo shows the runs, whatever their outcome; run reports pass/fail
+        return EXIT_OK if args.command == "demo" else status
     except (UsageError, Evade3dError) as exc:
         print(f"evade3d: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
