@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time as wallclock
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -51,6 +51,7 @@ class Episode:
     collided: bool
     time_to_goal: float | None
     wall_time: float
+    step_ms: FloatArray = field(default_factory=lambda: np.empty(0))  # (K,) controller ms/step
 
     @property
     def steps(self) -> int:
@@ -119,6 +120,7 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     counts = np.empty(n_max, dtype=np.int64)
     v_obs = np.empty((n_max, 3))
     violations = np.zeros(n_max, dtype=np.int64)
+    step_ms = np.empty(n_max)
     pts, pts_step, pts_obs = [], [], []
 
     q = np.array(veh.position, dtype=float)
@@ -132,7 +134,9 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     while k < n_max:
         t = k * dt
         ping = sonar.ping(world, q, psi, theta, t, sonar_rng)
+        tic = wallclock.perf_counter()
         cmd, rec = evader.step(t, q, v, ping.points, goal)
+        step_ms[k] = (wallclock.perf_counter() - tic) * 1e3
         q_next = q + cmd * dt + process_noise(process_rng, veh.process_noise)  # Eq. (28)
 
         commands[k] = cmd
@@ -183,4 +187,5 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
         collided=collided,
         time_to_goal=time_to_goal,
         wall_time=wall,
+        step_ms=step_ms[:k].copy(),
     )
