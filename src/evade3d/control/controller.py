@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control import paper
+from evade3d.control.cost_search import CostSearch
 from evade3d.control.limits import VehicleLimits, speed_window, turn_limit
 from evade3d.control.safety import LemmaChecker
 from evade3d.control.situation import Decision, Situation
@@ -24,7 +25,7 @@ from evade3d.perception.base import Perception
 from evade3d.perception.paper import PaperPerception
 
 BRANCHES = ("goal", "max-turn", "algorithm-1", "algorithm-2", "fallback")
-METHODS = {"paper": paper.decide}
+METHODS = {"paper": paper.decide, "evade3d": CostSearch}
 CHECKERS: dict[str, type[LemmaChecker]] = {"reference": LemmaChecker}
 PERCEPTIONS = {"paper": PaperPerception}
 
@@ -107,13 +108,17 @@ class Evader:
         self.perception: Perception = PERCEPTIONS[self.config.perception](
             self.config, self.vehicle.safety_radius
         )
-        self.decide = METHODS[self.config.method]
+        method = METHODS[self.config.method]
+        self.decide = method() if isinstance(method, type) else method  # classes keep state
+        self.explain = False  # True: methods may put their candidate grid in the record
         self.checker_type = CHECKERS[self.config.implementation]
         self._last_time: float | None = None
         self._last_heading: tuple[float, float] | None = None
 
     def reset(self) -> None:
         self.perception.reset()
+        if hasattr(self.decide, "reset"):
+            self.decide.reset()
         self._last_time = None
         self._last_heading = None
 
@@ -167,6 +172,8 @@ class Evader:
             config=self.config,
             dt=self.dt,
             checker=checker,
+            designated_depth=self.designated_depth,
+            explain=self.explain,
         )
         decision: Decision = self.decide(situation)  # Sections 5-6
         cmd = np.array(decision.command, dtype=float)

@@ -68,7 +68,7 @@ def pitch_offsets(turn_limit: float, grid: int, depth_preference: int) -> FloatA
     return -turn_limit + 2.0 * turn_limit * i / grid
 
 
-def _build(
+def build_candidates(
     psi: float,
     theta: float,
     speed_values: FloatArray,
@@ -98,7 +98,7 @@ def algorithm1_candidates(
     psi: float, theta: float, window: SpeedWindow, turn_limit: float, grid: int
 ) -> CandidateSet:
     """Algorithm 1: change yaw only, at each speed from slow to fast, right before left."""
-    return _build(
+    return build_candidates(
         psi,
         theta,
         speeds(window, grid),
@@ -117,7 +117,7 @@ def algorithm2_candidates(
     depth_preference: int = 0,
 ) -> CandidateSet:
     """Algorithm 2: change pitch and yaw; pitch order by the designated depth (Sec. 5.3)."""
-    return _build(
+    return build_candidates(
         psi,
         theta,
         speeds(window, grid),

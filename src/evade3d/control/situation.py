@@ -37,6 +37,8 @@ class Situation:
     config: ControllerConfig
     dt: float
     checker: LemmaChecker
+    designated_depth: float | None = None  # m, Sec. 5.3
+    explain: bool = False  # a method may return its whole candidate grid in details
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,213 @@
+"""``method = "evade3d"``: Lemma 1 as the safety test, a documented cost as the choice.
+
+The paper returns the first safe candidate in a fixed order (slow first, yaw before
+pitch) and, when none is safe, the one touching the fewest points. This method
+evaluates one candidate set — every speed of the window (speeding up included), yaw
+and pitch together, and the goal command — and chooses:
+
+1. among the candidates safe over the full horizon (Lemma 1, the same checker as the
+   paper), the one of least cost ``J`` (terms below, each about 0..1);
+2. when none is safe, the one that buys the most time: the latest first predicted
+   conflict (time to enter any point's sphere, the point's radius already widened
+   for velocity uncertainty by perception), then the shallowest intrusion, then J.
+
+Cost terms (weights in :class:`CostWeights`):
+
+- ``progress``: 1 − (c · ĝ)/s_max, ĝ the unit direction to the goal;
+- ``clearance``: max over points of max(0, 1 − (d_min − r)/r), d_min the closest
+  predicted approach within the horizon (0 beyond 2r);
+- ``turn``, ``speed_change``: the change from the current command over its limit;
+- ``colregs``: a port (left) turn while a moving obstacle conflicts with the goal
+  command (head-on and crossing traffic is passed by turning starboard);
+- ``depth``: moving away from the designated depth (Sec. 5.3), when one is set;
+- ``side``: passing on the other side than at the previous avoiding step (hysteresis).
+
+Ties keep the candidate order of Algorithms 1-2 (right before left).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from evade3d.control.goal import goal_command
+from evade3d.control.search import build_candidates, speeds, yaw_offsets
+from evade3d.control.situation import Decision, Situation
+from evade3d.geometry import FloatArray, rot_yaw_pitch
+
+_CHUNK_ELEMENTS = 2_000_000
+MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    progress: float = 1.0
+    clearance: float = 0.5
+    turn: float = 0.1
+    speed_change: float = 0.05
+    colregs: float = 0.3
+    depth: float = 0.2
+    side: float = 0.3
+
+
+def conflict_times(
+    position: FloatArray,
+    candidates: FloatArray,
+    points: FloatArray,
+    velocities: FloatArray,
+    radii: FloatArray,
+    horizon: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Time of the first predicted conflict and the clearance margin per candidate.
+
+    For a point p (relative to the vehicle) moving at v_O and a candidate c, the
+    relative position at τ is p − (c − v_O)τ. Returns ttc : (m,) the smallest τ in
+    [0, horizon] where some point comes within its radius (inf if none), and
+    margin : (m,) min over points of (closest approach within the horizon − radius).
+    """
+    m, n = len(candidates), len(points)
+    ttc = np.full(m, np.inf)
+    margin = np.full(m, np.inf)
+    if n == 0:
+        return ttc, margin
+    p = points - position
+    pp = np.einsum("nk,nk->n", p, p)
+    r2 = radii * radii
+    step = max(1, _CHUNK_ELEMENTS // n)
+    for lo in range(0, m, step):
+        w = candidates[lo : lo + step, None, :] - velocities[None, :, :]  # (b, n, 3)
+        ww = np.einsum("bnk,bnk->bn", w, w)
+        pw = np.einsum("nk,bnk->bn", p, w)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tau = np.where(ww > 0, np.clip(pw / ww, 0.0, horizon), 0.0)
+            d2 = np.maximum(pp - 2 * tau * pw + tau * tau * ww, 0.0)
+            disc = pw * pw - ww * (pp - r2)
+            enter = np.where(ww > 0, (pw - np.sqrt(np.maximum(disc, 0.0))) / ww, np.inf)
+        enter = np.where(pp <= r2, 0.0, enter)
+        hits = (pp <= r2) | ((disc >= 0) & (pw > 0) & (enter <= horizon))
+        ttc[lo : lo + step] = np.where(hits, enter, np.inf).min(axis=1)
+        margin[lo : lo + step] = (np.sqrt(d2) - radii).min(axis=1)
+    return ttc, margin
+
+
+class CostSearch:
+    """The ``evade3d`` decision method (stateful: it remembers the side it passes on)."""
+
+    def __init__(self, weights: CostWeights | None = None) -> None:
+        self.weights = weights or CostWeights()
+        self._side = 0  # +1 starboard, −1 port, 0 none
+
+    def reset(self) -> None:
+        self._side = 0
+
+    def candidates(self, s: Situation) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(velocities, yaw offsets, pitch offsets): the goal command first, then the
+        speed × pitch × yaw grid in the paper's order (θ0 = 0 first, then ±)."""
+        grid = s.config.grid
+        yaws = yaw_offsets(s.turn_limit, grid)
+        pitches = yaw_offsets(s.turn_limit, grid)  # 0, +, −, ... symmetric
+        cands = build_candidates(
+            s.psi, s.theta, speeds(s.window, grid), pitches, yaws, s.turn_limit
+        )
+        goal_cmd, _ = goal_command(s.position, s.velocity, s.goal, s.window.high, s.turn_limit)
+        body = rot_yaw_pitch(s.psi, s.theta).T @ goal_cmd
+        g_yaw = float(np.arctan2(body[1], body[0]))
+        vel = np.vstack([goal_cmd, cands.velocities])
+        return (
+            vel,
+            np.concatenate([[g_yaw], cands.yaw_offset]),
+            np.concatenate([[0.0], cands.pitch_offset]),
+        )
+
+    def __call__(self, s: Situation) -> Decision:
+        vel, yaw_off, _ = self.candidates(s)
+        counts = s.checker.counts(vel)
+        safe = counts == 0
+        ttc, margin = conflict_times(
+            s.position, vel, s.points, s.point_velocities, s.point_radii, s.horizon
+        )
+        terms = self._terms(s, vel, yaw_off, margin, ttc[0] <= s.horizon)
+        w = self.weights
+        cost = sum(getattr(w, k) * terms[k] for k in asdict(w))
+        if safe.any():
+            order = np.lexsort((np.arange(len(vel)), cost, ~safe))
+            branch = "goal" if safe[0] and order[0] == 0 else "cost"
+        else:  # buy the most time, then the shallowest intrusion, then the cost
+            t_rank = np.round(np.minimum(ttc, s.horizon), 6)
+            order = np.lexsort((np.arange(len(vel)), cost, -np.round(margin, 6), -t_rank))
+            branch = "fallback"
+        best, runner = int(order[0]), int(order[1]) if len(order) > 1 else int(order[0])
+        side = int(terms["_side"][best]) if "_side" in terms else 0
+        avoiding = branch != "goal"
+        self._side = side if avoiding and side != 0 else (0 if not avoiding else self._side)
+
+        def explain(i: int) -> dict:
+            return {
+                "cost": float(cost[i]),
+                "ttc": float(ttc[i]),
+                "margin": float(margin[i]),
+                "safe": bool(safe[i]),
+                **{k: float(v[i]) for k, v in terms.items() if not k.startswith("_")},
+            }
+
+        details = {
+            "chosen": explain(best),
+            "runner_up": explain(runner),
+            "weights": asdict(w),
+            "side": self._side,
+        }
+        if s.explain:
+            details["grid"] = {"velocities": vel, "safe": safe, "ttc": ttc, "cost": cost}
+        return Decision(vel[best], branch, int(counts[best]), len(vel), details)
+
+    def _terms(
+        self,
+        s: Situation,
+        vel: FloatArray,
+        yaw_off: FloatArray,
+        margin: FloatArray,
+        goal_conflicts: bool,
+    ) -> dict[str, FloatArray]:
+        lim = s.limits
+        g = s.goal - s.position
+        g_hat = g / max(np.linalg.norm(g), 1e-9)
+        speed = np.linalg.norm(vel, axis=1)
+        v_norm = float(np.linalg.norm(s.velocity))
+        h = s.velocity / v_norm if v_norm > 0 else g_hat
+        cos_turn = np.clip(vel @ h / np.maximum(speed, 1e-12), -1.0, 1.0)
+        r = s.point_radii.min() if len(s.point_radii) else 1.0
+        terms = {
+            "progress": 1.0 - vel @ g_hat / lim.max_speed,
+            "clearance": np.clip(1.0 - margin / r, 0.0, None)
+            if len(s.points)
+            else np.zeros(len(vel)),
+            "turn": np.arccos(cos_turn) / max(s.turn_limit, 1e-12),
+            "speed_change": np.abs(speed - v_norm) / max(lim.max_accel * s.dt, 1e-12),
+        }
+        moving = len(s.points) and bool(
+            (np.linalg.norm(s.point_velocities, axis=1) > MOVING_SPEED).any()
+        )
+        terms["colregs"] = (
+            np.clip(-yaw_off, 0.0, None) / s.turn_limit
+            if moving and goal_conflicts
+            else np.zeros(len(vel))
+        )
+        if s.designated_depth is not None:
+            z0 = s.position[2]
+            zd = s.designated_depth
+            terms["depth"] = (np.abs(z0 + vel[:, 2] * s.dt - zd) - abs(z0 - zd)) / (
+                lim.max_speed * s.dt
+            )
+        else:
+            terms["depth"] = np.zeros(len(vel))
+        g_h = np.array([g_hat[0], g_hat[1], 0.0])
+        cross_z = g_h[0] * vel[:, 1] - g_h[1] * vel[:, 0]  # > 0: starboard of the goal line
+        side = np.where(np.abs(cross_z) > 1e-6 * np.maximum(speed, 1e-9), np.sign(cross_z), 0)
+        terms["side"] = (
+            ((side != 0) & (side != self._side)).astype(float)
+            if self._side
+            else (np.zeros(len(vel)))
+        )
+        terms["_side"] = side
+        return terms
