@@ -448,7 +448,7 @@ def test_non_finite_vector_component(tmp_path: Path) -> None:
         (with_table("sonar", "noise_std = -0.05"), "sonar.noise_std", ">= 0.0", "-0.05"),
         (with_table("controller", "horizon_steps = 0"), "controller.horizon_steps", ">= 1", "0"),
         (with_table("controller", "icp_min_points = 2"), "controller.icp_min_points", ">= 3", "2"),
-        (with_table("controller", 'method = "apf"'), "controller.method", "'paper'", "'apf'"),
+        (with_table("controller", 'method = "rrt"'), "controller.method", "'paper'", "'rrt'"),
         (with_table("vehicle", "max_accel = 0.0"), "vehicle.max_accel", "> 0.0", "0.0"),
         (
             obstacle('shape = "sphere"\ncenter = [0.0, 0.0, 0.0]\nradius = -15.0'),

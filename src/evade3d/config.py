@@ -81,7 +81,7 @@ class SonarConfig(Model):
 class ControllerConfig(Model):
     """Sections 4–6. ``icp_*`` beyond the paper's Th_ICP and k_d are choices of this project."""
 
-    method: Literal["paper", "evade3d"] = "paper"  # decision rule (control/)
+    method: Literal["paper", "evade3d", "none", "apf", "vo", "dwa"] = "paper"  # METHODS
     perception: Literal["paper"] = "paper"  # obstacle motion (perception/)
     implementation: Literal["reference"] = "reference"  # Lemma 1 checker (control/safety.py)
     horizon_steps: PositiveInt = 80  # k_p

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from evade3d.baselines import BASELINES
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control import paper
 from evade3d.control.cost_search import CostSearch
@@ -25,7 +26,7 @@ from evade3d.perception.base import Perception
 from evade3d.perception.paper import PaperPerception
 
 BRANCHES = ("goal", "max-turn", "algorithm-1", "algorithm-2", "fallback")
-METHODS = {"paper": paper.decide, "evade3d": CostSearch}
+METHODS = {"paper": paper.decide, "evade3d": CostSearch, **BASELINES}
 CHECKERS: dict[str, type[LemmaChecker]] = {"reference": LemmaChecker}
 PERCEPTIONS = {"paper": PaperPerception}
 
