@@ -17,8 +17,9 @@ Cost terms (weights in :class:`CostWeights`):
 - ``clearance``: max over points of max(0, 1 − (d_min − r)/r), d_min the closest
   predicted approach within the horizon (0 beyond 2r);
 - ``turn``, ``speed_change``: the change from the current command over its limit;
-- ``colregs``: a port (left) turn while a moving obstacle conflicts with the goal
-  command (head-on and crossing traffic is passed by turning starboard);
+- ``colregs``: while a moving obstacle conflicts with the goal command, 0 for a
+  starboard turn of at least α·dt/2, 1/2 for straight on or a pitch only, 1 for a
+  port turn (head-on and crossing traffic is passed by turning starboard);
 - ``depth``: moving away from the designated depth (Sec. 5.3), when one is set;
 - ``side``: passing on the other side than at the previous avoiding step (hysteresis).
 
@@ -188,10 +189,10 @@ class CostSearch:
         moving = len(s.points) and bool(
             (np.linalg.norm(s.point_velocities, axis=1) > MOVING_SPEED).any()
         )
+        # 0 for a starboard turn of at least α·dt/2, 1/2 straight or pitch only, 1 port
+        starboard = np.clip(yaw_off / (0.5 * s.turn_limit), -1.0, 1.0)
         terms["colregs"] = (
-            np.clip(-yaw_off, 0.0, None) / s.turn_limit
-            if moving and goal_conflicts
-            else np.zeros(len(vel))
+            0.5 * (1.0 - starboard) if moving and goal_conflicts else np.zeros(len(vel))
         )
         if s.designated_depth is not None:
             z0 = s.position[2]

@@ -1,0 +1,132 @@
+import numpy as np
+import pytest
+
+from evade3d.config import ControllerConfig, VehicleConfig
+from evade3d.control.controller import Evader
+from evade3d.control.cost_search import CostSearch, conflict_times
+from evade3d.control.limits import VehicleLimits, limit_violations, speed_window, turn_limit
+from evade3d.control.safety import LemmaChecker
+from evade3d.control.situation import Situation
+from evade3d.geometry import yaw_pitch
+
+VEH = VehicleConfig()
+LIM = VehicleLimits.from_config(VEH)
+CFG = ControllerConfig(method="evade3d", grid=6)
+Q = np.array([0.0, 50.0, 10.0])
+GOAL = np.array([0.0, 500.0, 10.0])
+
+
+def situation(v, pts, vo, radius=10.0, horizon=80.0, goal=GOAL, cfg=CFG):
+    n = len(pts)
+    vo = np.broadcast_to(np.asarray(vo, float), (n, 3)).copy()
+    radii = np.full(n, radius)
+    psi, theta = yaw_pitch(v)
+    return Situation(
+        time=0.0,
+        position=Q,
+        velocity=v,
+        goal=goal,
+        points=pts,
+        point_velocities=vo,
+        point_radii=radii,
+        psi=psi,
+        theta=theta,
+        window=speed_window(np.linalg.norm(v), LIM, 1.0),
+        turn_limit=turn_limit(LIM, 1.0),
+        horizon=horizon,
+        depth_preference=0,
+        limits=LIM,
+        config=cfg,
+        dt=1.0,
+        checker=LemmaChecker(Q, pts, vo, radii, horizon, 100),
+    )
+
+
+def test_conflict_times_match_a_sampled_oracle():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        pts = Q + rng.uniform(-100, 100, size=(30, 3))
+        vo = rng.normal(size=(30, 3)) * 2
+        cands = rng.normal(size=(10, 3)) * 5
+        radii = rng.uniform(3, 12, size=30)
+        ttc, margin = conflict_times(Q, cands, pts, vo, radii, 60.0)
+        t = np.linspace(0, 60.0, 60001)
+        for i, c in enumerate(cands):
+            rel = (pts - Q)[:, None, :] - (c - vo)[:, None, :] * t[None, :, None]
+            d = np.linalg.norm(rel, axis=-1)
+            assert margin[i] == pytest.approx((d.min(axis=1) - radii).min(), abs=1e-3)
+            inside = d <= radii[:, None]
+            if inside.any():
+                first = t[np.argmax(inside, axis=1)][inside.any(axis=1)].min()
+                assert ttc[i] == pytest.approx(first, abs=2e-3)
+            else:
+                assert ttc[i] == np.inf
+
+
+def test_free_water_takes_the_goal_command():
+    d = CostSearch()(situation(np.array([0.0, 6.0, 0.0]), np.empty((0, 3)), np.zeros(3)))
+    assert d.branch == "goal" and d.collision_count == 0
+    np.testing.assert_allclose(d.command, [0.0, 8.0, 0.0])
+
+
+def test_head_on_moving_obstacle_is_passed_to_starboard():
+    # a blob approaching head-on along the path
+    rng = np.random.default_rng(1)
+    pts = Q + [0.0, 100.0, 0.0] + rng.normal(size=(40, 3)) * 3
+    d = CostSearch()(situation(np.array([0.0, 6.0, 0.0]), pts, [0.0, -3.0, 0.0]))
+    assert d.collision_count == 0
+    assert d.command[0] < 0  # heading east, starboard is south (x < 0)
+    assert d.details["chosen"]["colregs"] < 0.5  # a starboard turn, not straight or port
+    assert set(d.details["runner_up"]) >= {"cost", "ttc", "progress", "clearance"}
+
+
+def test_speeding_up_is_considered_as_an_escape():
+    # an obstacle crossing from the left that a slow vehicle would meet head on
+    pts = Q + np.array([[60.0, 60.0, 0.0]]) + np.random.default_rng(2).normal(size=(30, 3))
+    vo = np.array([-2.0, 0.0, 0.0])
+    v = np.array([0.0, 10.0, 0.0])
+    cfg = ControllerConfig(method="evade3d", grid=6)
+    d = CostSearch()(situation(v, pts, vo, horizon=40.0, cfg=cfg))
+    assert d.collision_count == 0
+    assert limit_violations(v, d.command, LIM, 1.0) == ()
+
+
+def test_no_safe_candidate_buys_the_most_time():
+    k = np.arange(400) + 0.5  # a Fibonacci sphere of points 15 m around the vehicle
+    polar, azim = np.arccos(1 - 2 * k / 400), np.pi * (1 + 5**0.5) * k
+    pts = Q + 15.0 * np.column_stack(
+        [np.cos(azim) * np.sin(polar), np.sin(azim) * np.sin(polar), np.cos(polar)]
+    )
+    v = np.array([0.0, 6.0, 0.0])
+    s = situation(v, pts, np.zeros(3))
+    d = CostSearch()(s)
+    assert d.branch == "fallback" and d.collision_count > 0
+    vel, _, _ = CostSearch().candidates(s)
+    ttc, _ = conflict_times(Q, vel, pts, s.point_velocities, s.point_radii, s.horizon)
+    assert d.details["chosen"]["ttc"] == pytest.approx(ttc.max(), abs=1e-6)
+
+
+def test_side_hysteresis_keeps_the_chosen_side():
+    rng = np.random.default_rng(3)
+    pts = Q + [0.0, 80.0, 0.0] + rng.normal(size=(60, 3)) * [8.0, 1.0, 8.0]
+    method = CostSearch()
+    first = method(situation(np.array([0.0, 6.0, 0.0]), pts, np.zeros(3)))
+    side = first.details["side"]
+    assert side != 0
+    # the same, mirrored: without memory it would pick the other side at no extra cost
+    mirrored = pts.copy()
+    mirrored[:, 0] *= -1
+    again = method(situation(np.array([0.0, 6.0, 0.0]), mirrored, np.zeros(3)))
+    assert again.details["side"] == side
+
+
+def test_evader_with_evade3d_method_keeps_limits_and_explains():
+    ev = Evader(VEH, CFG)
+    ev.explain = True
+    pts = Q + [0.0, 60.0, 0.0] + np.random.default_rng(4).normal(size=(50, 3)) * 4
+    v = np.array([0.0, 6.0, 0.0])
+    cmd, rec = ev.step(0.0, Q, v, pts, GOAL)
+    assert limit_violations(v, cmd, LIM, 1.0) == ()
+    grid = rec.details["grid"]
+    assert len(grid["velocities"]) == len(grid["safe"]) == len(grid["cost"])
+    assert rec.safe == (rec.collision_count == 0)
