@@ -111,3 +111,12 @@ def test_demo_runs_the_three_paper_scenarios_with_figures(tmp_path, capsys):
         assert all((d / f).stat().st_size > 10_000 for f in
                    ("top_view.png", "view_3d.png", "state.png"))
         assert f"paper-{n}" in out
+
+
+def test_defaults_prints_a_valid_scenario_with_paper_values(tmp_path, capsys):
+    assert main(["defaults"]) == 0
+    text = capsys.readouterr().out
+    assert "max_speed = 12.75" in text and "horizon_steps = 80" in text
+    path = tmp_path / "d.toml"
+    path.write_text(text)
+    assert main(["check", str(path)]) == 0

@@ -90,6 +90,16 @@ def _check(paths: list[Path]) -> int:
     return EXIT_OK
 
 
+def _defaults() -> int:
+    from evade3d.config import ScenarioConfig, SphereConfig
+    from evade3d.scenario import dump_scenario
+
+    example = SphereConfig(shape="sphere", center=(0.0, 275.0, 30.0), radius=20.0)
+    print("# every key with its default (the paper's values, Sec. 7); one example obstacle")
+    print(dump_scenario(ScenarioConfig(name="defaults", obstacles=[example])), end="")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="evade3d", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"evade3d {__version__}")
@@ -110,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_options(demo, "runs/demo")
     check = sub.add_parser("check", help="validate scenario files only")
     check.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.toml")
+    sub.add_parser("defaults", help="print a scenario file with every default value")
     for register in _command_modules():
         register(sub)
     return parser
@@ -130,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
             return args.func(args)
         if args.command == "check":
             return _check(args.scenarios)
+        if args.command == "defaults":
+            return _defaults()
         paths = (
             args.scenarios
             if args.command == "run"

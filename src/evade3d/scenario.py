@@ -173,7 +173,13 @@ def dump_scenario(cfg: ScenarioConfig) -> str:
     Floats are written with ``repr`` so ``parse_scenario(dump_scenario(cfg)) == cfg``
     holds bit for bit.
     """
-    return tomli_w.dumps(_to_toml(cfg.model_dump(mode="python")))
+    text = tomli_w.dumps(_to_toml(cfg.model_dump(mode="python")))
+    return _NUMBER_ARRAY.sub(lambda m: "[" + " ".join(m.group(1).split()).rstrip(",") + "]",
+                             text)
+
+
+# tomli_w writes one array item per line; vectors of numbers read better on one line.
+_NUMBER_ARRAY = re.compile(r"\[\n((?:[ ]+[-+0-9.eEinfa]+,\n)+)\]")
 
 
 def write_scenario(cfg: ScenarioConfig, path: str | os.PathLike[str]) -> None:
