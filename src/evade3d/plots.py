@@ -166,3 +166,51 @@ def save_figures(ep: Episode, out_dir: str | Path, dpi: int = 110) -> list[Path]
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def plot_candidate_grid(grid: dict, title: str = "", fig: Figure | None = None) -> Figure:
+    """The evade3d method's candidates at one step, speed × yaw offset, each cell
+    aggregated over the pitch offsets: the share of safe pitches, the latest time to
+    conflict, and the least cost among safe candidates. ★ chosen, ✕ runner-up."""
+    if fig is None:
+        fig = plt.figure(figsize=(13, 4))
+    axes = fig.subplots(1, 3, sharey=True)
+    yaw = np.degrees(grid["yaw_offset"])
+    speed = grid["speed"]
+    yaws, speeds = np.unique(np.round(yaw, 6)), np.unique(np.round(speed, 6))
+    shape = (len(speeds), len(yaws))
+    iy = np.searchsorted(yaws, np.round(yaw, 6))
+    isp = np.searchsorted(speeds, np.round(speed, 6))
+    safe_share, ttc_max = np.full(shape, np.nan), np.full(shape, np.nan)
+    cost_min = np.full(shape, np.nan)
+    horizon = np.nanmax(np.where(np.isfinite(grid["ttc"]), grid["ttc"], np.nan), initial=1.0)
+    ttc = np.where(np.isfinite(grid["ttc"]), grid["ttc"], horizon)
+    for a, b in set(zip(isp, iy, strict=True)):
+        cell = (isp == a) & (iy == b)
+        safe_share[a, b] = grid["safe"][cell].mean()
+        ttc_max[a, b] = ttc[cell].max()
+        ok = cell & grid["safe"]
+        if ok.any():
+            cost_min[a, b] = grid["cost"][ok].min()
+    extent = (
+        (yaws[0], yaws[-1], speeds[0], speeds[-1]) if len(yaws) > 1 and len(speeds) > 1 else None
+    )
+    panels = (
+        ("safe share of pitches", safe_share, "RdYlGn"),
+        ("latest time to conflict (s)", ttc_max, "viridis"),
+        ("least cost (safe only)", cost_min, "magma_r"),
+    )
+    for ax, (name, data, cmap) in zip(axes, panels, strict=True):
+        im = ax.imshow(
+            data, origin="lower", aspect="auto", cmap=cmap, extent=extent, interpolation="nearest"
+        )
+        fig.colorbar(im, ax=ax)
+        for key, marker in (("chosen", "*"), ("runner_up", "x")):
+            i = grid[key]
+            ax.plot(yaw[i], speed[i], marker, color="cyan", markersize=12, markeredgecolor="k")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("yaw offset (deg, + = starboard)")
+    axes[0].set_ylabel("speed (m/s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

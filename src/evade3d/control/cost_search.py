@@ -122,7 +122,7 @@ class CostSearch:
         )
 
     def __call__(self, s: Situation) -> Decision:
-        vel, yaw_off, _ = self.candidates(s)
+        vel, yaw_off, pitch_off = self.candidates(s)
         counts = s.checker.counts(vel)
         safe = counts == 0
         ttc, margin = conflict_times(
@@ -159,7 +159,17 @@ class CostSearch:
             "side": self._side,
         }
         if s.explain:
-            details["grid"] = {"velocities": vel, "safe": safe, "ttc": ttc, "cost": cost}
+            details["grid"] = {
+                "velocities": vel,
+                "speed": np.linalg.norm(vel, axis=1),
+                "yaw_offset": yaw_off,
+                "pitch_offset": pitch_off,
+                "safe": safe,
+                "ttc": ttc,
+                "cost": cost,
+                "chosen": best,
+                "runner_up": runner,
+            }
         return Decision(vel[best], branch, int(counts[best]), len(vel), details)
 
     def _terms(
