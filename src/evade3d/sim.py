@@ -93,6 +93,78 @@ def process_noise(rng: np.random.Generator, strength: float) -> FloatArray:
     return (rng.random(3) - 0.5) * strength
 
 
+def random_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """The sonar's and the process noise's generators of a run, from ``SeedSequence(seed)``."""
+    sonar_rng, process_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)
+    )
+    return sonar_rng, process_rng
+
+
+def start_heading(
+    position: FloatArray, velocity: FloatArray, goal: FloatArray
+) -> tuple[float, float]:
+    """(ψ, θ) the sonar points at first: along the velocity, or toward the goal at rest."""
+    if np.linalg.norm(velocity) > 0:
+        return yaw_pitch(velocity)
+    return yaw_pitch(goal - position)
+
+
+@dataclass(frozen=True, eq=False)
+class StepParams:
+    """What one step of the closed loop needs besides the state, the command and the rng."""
+
+    world: World
+    dt: float  # s
+    goal: FloatArray  # (3,) m
+    goal_tolerance: float  # m
+    collision_radius: float  # r_c, m
+    process_noise: float  # n_p, m (Eq. 28)
+
+    @classmethod
+    def from_scenario(cls, scenario: ScenarioConfig) -> StepParams:
+        return cls(
+            world=World.from_configs(scenario.obstacles),
+            dt=scenario.dt,
+            goal=np.array(scenario.goal.position),
+            goal_tolerance=scenario.goal.tolerance,
+            collision_radius=scenario.vehicle.collision_radius,
+            process_noise=scenario.vehicle.process_noise,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class StepResult:
+    """One step's outcome: the next position and what happened on the way to it."""
+
+    position: FloatArray  # (3,) m, q_{k+1}
+    clearance: float  # m, true minimum distance to a surface along the segment
+    collided: bool  # clearance < r_c
+    reached_goal: bool  # not collided, and the segment passes within the goal tolerance
+
+
+def transition(
+    position: FloatArray,
+    command: FloatArray,
+    time: float,
+    rng: np.random.Generator,
+    params: StepParams,
+) -> StepResult:
+    """Fly ``command`` (3,) m/s for one step from ``position`` (3,) m at ``time`` s.
+
+    Eq. (4) with the process noise of Eq. (28) (draws ``rng.random(3)``); the collision
+    test on the whole segment, moving obstacles moved; then the goal test.
+    """
+    dt = params.dt
+    q_next = position + command * dt + process_noise(rng, params.process_noise)  # Eq. (28)
+    clearance = params.world.min_distance_along(position, q_next, time, time + dt)[0]
+    collided = bool(clearance < params.collision_radius)
+    reached = not collided and bool(
+        segment_point_distance(position, q_next, params.goal[None, :])[0] <= params.goal_tolerance
+    )
+    return StepResult(q_next, clearance, collided, reached)
+
+
 def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     """Run the scenario in closed loop from its start until goal, collision or max_time.
 
@@ -100,16 +172,15 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     and the process noise draw from two generators spawned from ``SeedSequence(seed)``.
     """
     seed = scenario.seed if seed is None else int(seed)
-    sonar_rng, process_rng = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)
-    )
-    world = World.from_configs(scenario.obstacles)
+    sonar_rng, process_rng = random_streams(seed)
+    params = StepParams.from_scenario(scenario)
+    world = params.world
     sonar = Sonar(scenario.sonar)
     veh = scenario.vehicle
     evader = Evader(veh, scenario.controller, scenario.dt, scenario.goal.designated_depth)
     limits = VehicleLimits.from_config(veh)
     dt = scenario.dt
-    goal = np.array(scenario.goal.position)
+    goal = params.goal
     n_max = math.ceil(scenario.max_time / dt - 1e-9)
 
     positions = np.empty((n_max + 1, 3))
@@ -125,7 +196,7 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
 
     q = np.array(veh.position, dtype=float)
     v = np.array(veh.velocity, dtype=float)
-    psi, theta = yaw_pitch(v) if np.linalg.norm(v) > 0 else yaw_pitch(goal - q)
+    psi, theta = start_heading(q, v, goal)
     positions[0] = q
     reached = collided = False
     time_to_goal = None
@@ -137,7 +208,8 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
         tic = wallclock.perf_counter()
         cmd, rec = evader.step(t, q, v, ping.points, goal)
         step_ms[k] = (wallclock.perf_counter() - tic) * 1e3
-        q_next = q + cmd * dt + process_noise(process_rng, veh.process_noise)  # Eq. (28)
+        moved = transition(q, cmd, t, process_rng, params)  # Eqs. (4), (28)
+        q_next = moved.position
 
         commands[k] = cmd
         branch[k] = rec.branch
@@ -149,13 +221,13 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
             pts.append(ping.points)
             pts_step.append(np.full(len(ping.points), k))
             pts_obs.append(ping.obstacle_ids)
-        clearance[k] = world.min_distance_along(q, q_next, t, t + dt)[0]
+        clearance[k] = moved.clearance
         positions[k + 1] = q_next
         k += 1
-        if clearance[k - 1] < veh.collision_radius:
+        if moved.collided:
             collided = True
             break
-        if segment_point_distance(q, q_next, goal[None, :])[0] <= scenario.goal.tolerance:
+        if moved.reached_goal:
             reached, time_to_goal = True, k * dt
             break
         q, v = q_next, cmd
