@@ -129,7 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
 def _command_modules():
     """``register(subparsers)`` of the commands that live in their own modules; each
     sets ``func(args) -> exit status`` on its parser. Imports stay inside ``func``."""
-    return []
+    from evade3d.evaluation.command import register as sweep
+
+    return [sweep]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,147 @@
+"""The sweep gives the same files, byte for byte, whatever the workers or the backend."""
+
+import csv
+import io
+
+import pytest
+
+from evade3d.cli import main
+from evade3d.errors import InputError
+from evade3d.evaluation.encounters import EncounterParams
+from evade3d.evaluation.sweep import (
+    EPISODE_COLUMNS,
+    TIMING_COLUMNS,
+    Progress,
+    SweepSpec,
+    run_sweep,
+    write_outputs,
+)
+
+SMALL = EncounterParams(course_length=200.0, max_time=40.0)
+SPEC = SweepSpec(
+    methods=("none", "paper"),
+    classes=("static-field", "crossing-left", "gap"),
+    episodes=2,
+    root_seed=4,
+    params=SMALL,
+)
+DETERMINISTIC = ("results.csv", "results.md", "failures.txt")
+
+
+def _without_timing(path):
+    rows = list(csv.reader(path.open(encoding="utf-8")))
+    keep = [i for i, c in enumerate(rows[0]) if c not in TIMING_COLUMNS]
+    return [[r[i] for i in keep] for r in rows]
+
+
+def _outputs(result, out):
+    write_outputs(result, out, command="test", figures=False)
+    files = {name: (out / name).read_bytes() for name in DETERMINISTIC}
+    files["failures/"] = {p.name: p.read_bytes() for p in sorted((out / "failures").iterdir())}
+    return files, _without_timing(out / "episodes.csv")
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    return _outputs(run_sweep(SPEC, workers=1), out)
+
+
+def test_columns_and_canonical_order(serial):
+    _, episodes = serial
+    assert tuple(episodes[0]) == tuple(c for c in EPISODE_COLUMNS if c not in TIMING_COLUMNS)
+    keys = [(r[1], r[2], int(r[3])) for r in episodes[1:]]
+    expected = [(m, c, i) for m in SPEC.methods for c in SPEC.classes for i in range(2)]
+    assert keys == expected
+
+
+def test_identical_across_worker_counts(serial, tmp_path):
+    assert _outputs(run_sweep(SPEC, workers=2), tmp_path) == serial
+
+
+def test_identical_on_a_dask_cluster(serial, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+    ) as cluster:
+        result = run_sweep(SPEC, scheduler=cluster.scheduler_address)
+    assert result.backend == "dask"
+    assert _outputs(result, tmp_path) == serial
+
+
+def test_failed_episodes_replay_from_their_files(serial, tmp_path):
+    files, episodes = serial
+    lines = files["failures.txt"].decode().splitlines()
+    failed = [r for r in episodes[1:] if r[5] != "goal"]
+    assert len(lines) == len(failed) > 0
+    outcome, cmd = lines[0].split(maxsplit=1)
+    args = cmd.split()[1:]  # evade3d run FILE --seed S
+    assert args[0] == "run"
+    assert args[1].startswith("failures/")
+    name = args[1].removeprefix("failures/")
+    path = tmp_path / name
+    path.write_bytes(files["failures/"][name])
+    assert (
+        main(["run", str(path), "--seed", args[3], "--out", str(tmp_path / "r"), "--no-figures"])
+        == 1
+    )
+    summary = next((tmp_path / "r").rglob("summary.json")).read_text()
+    assert f'"outcome": "{outcome}"' in summary
+
+
+def test_sweep_command_writes_everything(tmp_path):
+    code = main(
+        [
+            "sweep",
+            "--methods",
+            "none",
+            "--classes",
+            "head-on",
+            "--episodes",
+            "2",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
+    assert code == 0
+    for name in (
+        "episodes.csv",
+        "results.csv",
+        "results.md",
+        "failures.txt",
+        "timing.json",
+        "rates.png",
+        "clearance.png",
+    ):
+        assert (tmp_path / name).is_file(), name
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--methods", "rrt"], "unknown method 'rrt'"),
+        (["--classes", "vortex"], "unknown class 'vortex'"),
+        (["--episodes", "0"], "episodes must be >= 1"),
+    ],
+)
+def test_sweep_bad_input_exits_2(argv, message, tmp_path, capsys):
+    assert main(["sweep", *argv, "--out", str(tmp_path), "--no-progress"]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_spec_rejects_duplicates():
+    with pytest.raises(InputError, match="twice"):
+        SweepSpec(methods=("paper", "paper"))
+
+
+def test_progress_bar_lines_when_not_a_terminal():
+    buf = io.StringIO()
+    bar = Progress(20, stream=buf)
+    for _ in range(20):
+        bar.update(1)
+    bar.close()
+    lines = buf.getvalue().splitlines()
+    assert 1 <= len(lines) <= 11 and lines[-1].startswith("[" + "#" * 30 + "] 20/20")
