@@ -130,8 +130,9 @@ def _command_modules():
     """``register(subparsers)`` of the commands that live in their own modules; each
     sets ``func(args) -> exit status`` on its parser. Imports stay inside ``func``."""
     from evade3d.evaluation.command import register as sweep
+    from evade3d.viewer.command import register as view
 
-    return [sweep]
+    return [sweep, view]
 
 
 def main(argv: list[str] | None = None) -> int:
