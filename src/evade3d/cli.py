@@ -41,18 +41,26 @@ def _seeds(base: int, count: int) -> list[int]:
     return [base + i for i in range(count)]
 
 
-def _run(paths: list[Path], seed: int | None, seeds: int, out: Path, figures: bool) -> int:
+def _run(
+    paths: list[Path], seed: int | None, seeds: int, out: Path, figures: bool, mcap: bool = False
+) -> int:
     from evade3d.results import write_episode
     from evade3d.scenario import load_scenario
     from evade3d.sim import simulate
 
     scenarios = [load_scenario(p) for p in paths]  # validate all before running any
+    if mcap:
+        from evade3d.interop.mcap_export import require_foxglove, write_mcap
+
+        require_foxglove()  # exit 2 naming the extra, before any run
     rows, failed = [], False
     for sc in scenarios:
         for s in _seeds(sc.seed if seed is None else seed, seeds):
             ep = simulate(sc, seed=s)
             run_dir = out / sc.name / f"seed-{s}"
             write_episode(ep, run_dir)
+            if mcap:
+                write_mcap(ep, run_dir / "run.mcap")
             if figures:
                 from evade3d.plots import save_figures
 
@@ -112,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
         p.add_argument("--out", type=Path, default=Path(default_out), help="output folder")
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+        p.add_argument("--mcap", action="store_true", help="also write run.mcap for Foxglove")
 
     run = sub.add_parser("run", help="simulate scenario files")
     run.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.toml")
@@ -130,9 +139,10 @@ def _command_modules():
     """``register(subparsers)`` of the commands that live in their own modules; each
     sets ``func(args) -> exit status`` on its parser. Imports stay inside ``func``."""
     from evade3d.evaluation.command import register as sweep
+    from evade3d.interop.replay_cli import register as replay
     from evade3d.viewer.command import register as view
 
-    return [sweep, view]
+    return [sweep, view, replay]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -151,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.command == "run"
             else [bundled_scenario(n) for n in PAPER_SCENARIOS]
         )
-        status = _run(paths, args.seed, args.seeds, args.out, not args.no_figures)
+        status = _run(paths, args.seed, args.seeds, args.out, not args.no_figures, args.mcap)
         # demo shows the runs, whatever their outcome; run reports pass/fail
         return EXIT_OK if args.command == "demo" else status
     except (UsageError, Evade3dError) as exc:
