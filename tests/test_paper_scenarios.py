@@ -28,9 +28,18 @@ EXPECTED_FAILURES = {
 }
 
 
+def faithful(sc):
+    """The scenario with the paper's Section 4 perception (the default is "tracked")."""
+    return sc.model_copy(
+        update={"controller": sc.controller.model_copy(update={"perception": "paper"})}
+    )
+
+
 @pytest.fixture(scope="module")
 def episodes(paper_scenarios):
-    return {(n, s): simulate(paper_scenarios[n], seed=s) for n in (1, 2, 3) for s in SEEDS}
+    return {
+        (n, s): simulate(faithful(paper_scenarios[n]), seed=s) for n in (1, 2, 3) for s in SEEDS
+    }
 
 
 @pytest.mark.parametrize("n", [1, 2, 3])

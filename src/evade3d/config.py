@@ -82,7 +82,7 @@ class ControllerConfig(Model):
     """Sections 4–6. ``icp_*`` beyond the paper's Th_ICP and k_d are choices of this project."""
 
     method: Literal["paper", "evade3d", "none", "apf", "vo", "dwa"] = "paper"  # METHODS
-    perception: Literal["paper"] = "paper"  # obstacle motion (perception/)
+    perception: Literal["paper", "tracked"] = "paper"  # obstacle motion (perception/)
     implementation: Literal["reference"] = "reference"  # Lemma 1 checker (control/safety.py)
     horizon_steps: PositiveInt = 80  # k_p
     grid: PositiveInt = 10  # N
@@ -92,6 +92,11 @@ class ControllerConfig(Model):
     icp_max_iterations: PositiveInt = 30
     icp_tolerance: Positive = 1e-4  # m, stop when the transform changes less
     max_obstacle_speed: Positive = 6.0  # m/s
+    # perception = "tracked" (perception/tracked.py): per-obstacle tracks
+    track_registration: Literal["surface", "point-to-plane", "point-to-point"] = "surface"
+    track_memory_time: NonNegative = 10.0  # s, T: points out of view kept, unseen tracks live
+    track_accel_std: Positive = 0.05  # m/s², constant-velocity filter process noise
+    track_widen_time: NonNegative = 10.0  # s, radius += min(2σ_v·this, r) per point
 
 
 class BoxConfig(Model):

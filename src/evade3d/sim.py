@@ -13,6 +13,7 @@ from evade3d.config import ScenarioConfig
 from evade3d.control.controller import BRANCHES, Evader
 from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.geometry import FloatArray, segment_point_distance, yaw_pitch
+from evade3d.perception.tracked import SonarAware
 from evade3d.sonar import Sonar
 from evade3d.world import World
 
@@ -27,7 +28,10 @@ class Episode:
     the closest sensed point (nan when none); clearance : (K,) m, the true minimum
     distance to an obstacle surface along the step's segment; branch : (K,) str;
     collision_count : (K,); obstacle_velocity : (K, 3), v_O used by the controller;
-    points : (P, 3) every sensed objectPoint, with points_step and points_obstacle : (P,).
+    points : (P, 3) every sensed objectPoint, with points_step and points_obstacle : (P,);
+    points_velocity : (P, 3) the velocity perception gave each point and points_updates : (P,)
+    how many estimates it rested on (its track's registrations; for a perception without
+    tracks, the accepted whole-cloud estimates so far).
     """
 
     scenario: ScenarioConfig
@@ -52,6 +56,8 @@ class Episode:
     time_to_goal: float | None
     wall_time: float
     step_ms: FloatArray = field(default_factory=lambda: np.empty(0))  # (K,) controller ms/step
+    points_velocity: FloatArray = field(default_factory=lambda: np.empty((0, 3)))
+    points_updates: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
 
     @property
     def steps(self) -> int:
@@ -85,7 +91,25 @@ class Episode:
             "limit_violations": int(self.limit_violation_count.sum()),
             "branches": branches,
             "wall_time": self.wall_time,
+            **self.velocity_errors(),
         }
+
+    def velocity_errors(self, settle: int = 3) -> dict[str, dict[str, float] | None]:
+        """Perceived velocity against the truth, over the points whose estimate rested on
+        more than ``settle`` updates: ‖v̂ − v‖ on moving obstacles, ‖v̂‖ on static ones
+        (m/s; median, p95 and the number of points; None without such points)."""
+        truth = np.array([o.velocity for o in self.scenario.obstacles]).reshape(-1, 3)
+        ok = self.points_updates > settle
+        v_true = truth[self.points_obstacle[ok]]
+        err = np.linalg.norm(self.points_velocity[ok] - v_true, axis=1)
+        moving = np.any(v_true != 0.0, axis=1)
+        return {"moving_velocity_error": _stats(err[moving]), "static_speed": _stats(err[~moving])}
+
+
+def _stats(x: FloatArray) -> dict[str, float] | None:
+    if not len(x):
+        return None
+    return {"median": float(np.median(x)), "p95": float(np.quantile(x, 0.95)), "n": len(x)}
 
 
 def process_noise(rng: np.random.Generator, strength: float) -> FloatArray:
@@ -178,6 +202,8 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     sonar = Sonar(scenario.sonar)
     veh = scenario.vehicle
     evader = Evader(veh, scenario.controller, scenario.dt, scenario.goal.designated_depth)
+    if isinstance(evader.perception, SonarAware):
+        evader.perception.use_sonar(scenario.sonar)
     limits = VehicleLimits.from_config(veh)
     dt = scenario.dt
     goal = params.goal
@@ -192,7 +218,8 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     v_obs = np.empty((n_max, 3))
     violations = np.zeros(n_max, dtype=np.int64)
     step_ms = np.empty(n_max)
-    pts, pts_step, pts_obs = [], [], []
+    pts, pts_step, pts_obs, pts_vel, pts_upd = [], [], [], [], []
+    estimates = 0  # accepted whole-cloud estimates, for a perception without tracks
 
     q = np.array(veh.position, dtype=float)
     v = np.array(veh.velocity, dtype=float)
@@ -221,6 +248,12 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
             pts.append(ping.points)
             pts_step.append(np.full(len(ping.points), k))
             pts_obs.append(ping.obstacle_ids)
+            estimates += rec.motion_status == "estimated"
+            n = len(ping.points)
+            pts_vel.append(
+                rec.details.get("point_velocities", np.tile(rec.obstacle_velocity, (n, 1)))
+            )
+            pts_upd.append(rec.details.get("point_track_updates", np.full(n, estimates)))
         clearance[k] = moved.clearance
         positions[k + 1] = q_next
         k += 1
@@ -260,4 +293,6 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
         time_to_goal=time_to_goal,
         wall_time=wall,
         step_ms=step_ms[:k].copy(),
+        points_velocity=np.concatenate(pts_vel) if pts else np.empty((0, 3)),
+        points_updates=np.concatenate(pts_upd) if pts else np.empty(0, dtype=np.int64),
     )

@@ -24,11 +24,12 @@ from evade3d.errors import InputError
 from evade3d.geometry import FloatArray, yaw_pitch
 from evade3d.perception.base import Perception
 from evade3d.perception.paper import PaperPerception
+from evade3d.perception.tracked import TrackedPerception
 
 BRANCHES = ("goal", "max-turn", "algorithm-1", "algorithm-2", "fallback")
 METHODS = {"paper": paper.decide, "evade3d": CostSearch, **BASELINES}
 CHECKERS: dict[str, type[LemmaChecker]] = {"reference": LemmaChecker}
-PERCEPTIONS = {"paper": PaperPerception}
+PERCEPTIONS = {"paper": PaperPerception, "tracked": TrackedPerception}
 
 
 @dataclass(frozen=True, eq=False)

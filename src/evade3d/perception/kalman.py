@@ -1,0 +1,75 @@
+"""Constant-velocity Kalman filter of one track's velocity v [m/s].
+
+Process: v ← v + a·Δt, a white with standard deviation σ_a (the obstacle holds its
+velocity up to small accelerations): P ← P + σ_a²·Δt²·I. Positions are not filtered:
+the track keeps its clouds with their times and moves them with v.
+
+Measurement: a ``registration.VelocityFit`` gives v only along its observable
+directions u_k, each with a variance from the fit's Hessian. A direction no estimator
+observes (along a wall, the vertical of a vertical cylinder) gets no measurement: its
+velocity stays at the prior (zero, variance ``prior_std²``, growing), so there is no
+false motion and the covariance says honestly that the motion there is unknown.
+
+Consecutive fits share most of their clouds (a window of the track's last pings), so
+their errors are not independent; each fit's variances are multiplied by the number
+of clouds it used, so that one cloud's information is counted about once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evade3d.perception._validate import FloatArray
+
+GATE_CHI2 = {1: 10.83, 2: 13.82, 3: 16.27}  # χ²(r) at 99.9 %: larger innovations are outliers
+RESTART_AFTER = 3  # consecutive outliers: the filter, not the fits, is wrong; back to the prior
+
+
+class VelocityKF:
+    """Velocity filter; ``prior_std`` [m/s] per axis at birth, ``accel_std`` [m/s²]."""
+
+    def __init__(self, prior_std: float, accel_std: float) -> None:
+        self.prior_var = prior_std**2
+        self.v = np.zeros(3)
+        self.P = self.prior_var * np.eye(3)
+        self.accel_var = accel_std**2
+        self.updates = 0
+        self.rejected = 0
+        self._streak = 0
+
+    def predict(self, dt: float) -> None:
+        self.P = self.P + self.accel_var * dt * dt * np.eye(3)
+        np.minimum(self.P, self.prior_var, out=self.P, where=np.eye(3, dtype=bool))
+
+    def std_along(self, directions: FloatArray) -> FloatArray:
+        """(n,) velocity standard deviation [m/s] along (n, 3) unit directions."""
+        q = np.einsum("ni,ij,nj->n", directions, self.P, directions)
+        return np.sqrt(np.maximum(q, 0.0))
+
+    def update(self, z: FloatArray, directions: FloatArray, variances: FloatArray) -> bool:
+        """Fuse velocity z (3,) along (3, r) unit ``directions`` with (r,) variances.
+
+        Returns False (state unchanged) when r = 0 or the innovation fails the χ² gate;
+        the ``RESTART_AFTER``-th outlier in a row resets P to the prior and is fused.
+        """
+        r = directions.shape[1]
+        if r == 0:
+            return False
+        H = directions.T
+        y = H @ (z - self.v)
+        R = np.diag(variances)
+        S = H @ self.P @ H.T + R
+        if float(y @ np.linalg.solve(S, y)) > GATE_CHI2[r]:
+            self.rejected += 1
+            self._streak += 1
+            if self._streak < RESTART_AFTER:
+                return False
+            self.P = self.prior_var * np.eye(3)  # the estimate itself is wrong: restart
+            S = H @ self.P @ H.T + R
+        self._streak = 0
+        K = self.P @ H.T @ np.linalg.inv(S)
+        self.v = self.v + K @ y
+        IKH = np.eye(3) - K @ H
+        self.P = IKH @ self.P @ IKH.T + K @ R @ K.T  # Joseph form
+        self.updates += 1
+        return True

@@ -1,0 +1,417 @@
+"""Velocity of one track from its recent clouds: three estimators, one result type.
+
+A track holds the clouds of its last pings, each in the inertial frame with its time.
+Every estimator works in a frame centred on the track's points, never about the
+inertial origin: there a rotation error of ε rad at 200 m reads as 200·ε m of
+translation (the bias of the paper's whole-cloud ICP). Each returns a
+:class:`VelocityFit`: the velocity along the directions it can observe, and for each
+of those directions a variance from its Gauss–Newton Hessian; the directions it cannot
+observe get no value at all (``kalman`` then leaves them at the prior).
+
+``point-to-point`` — the paper's Huber ICP (``icp.robust_icp``, Eqs. 7–9), 6 DoF,
+    between the newest cloud and the one k_d updates earlier moved on by the current
+    velocity estimate. Its translation information (Schur complement of the 6 × 6
+    Hessian) is positive in every direction, so it reports the re-sampling of a surface
+    by the moving sonar (points sliding along it) as motion: the vertical of a vertical
+    cylinder, any direction along a wall.
+``point-to-plane`` — Huber residuals along the surface normals of the previous clouds
+    (moved on by the current estimate), translation only. Sliding along a surface is
+    not seen; only normals of planar neighbourhoods are used (a line of beams down a
+    cylinder or an isolated hit has no known normal and contributes nothing).
+``surface`` (default) — a *moving primitive* fitted to all of the track's recent
+    clouds at once, with no point correspondences: a plane n·p − u·τ = d (u = n·v), a
+    vertical cylinder ‖(p − c − v·τ)_xy‖ = R or a sphere ‖p − c − v·τ‖ = R, τ the
+    cloud's time relative to the newest. Re-sampling a surface at other places leaves
+    such a fit unbiased; its Jacobian has no column for motion along the surface (a
+    plane's tangents, a cylinder's axis), so that motion is unobservable by
+    construction. The primitive with the fewest parameters whose robust residual is
+    within ``FIT_SIGMAS`` of the noise is used; if none fits (a box seen at a corner),
+    ``point-to-plane``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from evade3d.perception._validate import FloatArray
+from evade3d.perception.icp import HUBER_K, MAD_TO_SIGMA, robust_icp
+
+OBSERVABLE_FRACTION = 0.05  # eigenvalue / trace of the information below which: unobservable
+NORMAL_NEIGHBOURS = 6  # k of the k-NN neighbourhood of a normal
+PLANAR_RATIO = 0.1  # λ_min / λ_mid at most: the neighbourhood is a patch of surface
+LINEAR_RATIO = 0.05  # λ_mid / λ_max below it: a line, no normal
+FIT_SIGMAS = 3.0  # a primitive fits when its robust residual scale ≤ this × noise
+FIT_SLACK = 0.05  # m added to that bound (beam-footprint effects, rounding)
+MAX_RADIUS = 60.0  # m, larger cylinders / spheres are left to the plane
+MIN_CLOUDS = 3  # pings a moving primitive is fitted to, at least
+GN_ITERATIONS = 10
+P90_TO_SIGMA = 1.645  # 90th percentile of |e| over σ, Gaussian
+
+
+@dataclass(frozen=True, eq=False)
+class VelocityFit:
+    """Velocity measured by one estimator.
+
+    velocity : (3,) m/s — meaningful along ``directions`` only.
+    directions : (3, r) unit observable directions, r = 0..3.
+    variances : (r,) (m/s)² along each of them, σ² / λ from the Hessian.
+    model : "plane" / "cylinder" / "sphere" / "point-to-plane" / "point-to-point".
+    scale : m, robust residual scale σ; points : residuals used.
+    normals : (n, 3) unit surface normals at the newest cloud's points (for widening).
+    """
+
+    velocity: FloatArray
+    directions: FloatArray
+    variances: FloatArray
+    model: str
+    scale: float
+    points: int
+    normals: FloatArray
+
+
+def surface_normals(
+    points: FloatArray, cloud: FloatArray, radius: FloatArray
+) -> tuple[FloatArray, np.ndarray]:
+    """(n, 3) unit normals of ``points`` from their k-NN in ``cloud`` and which are planar.
+
+    The normal is the least-variance axis of the neighbourhood (k = ``NORMAL_NEIGHBOURS``
+    within ``radius`` (n,) m); ``planar`` (n,) bool is True only for a neighbourhood of at
+    least 3 points whose smallest spread is well below the middle one.
+    """
+    k = min(NORMAL_NEIGHBOURS, len(cloud))
+    d, j = cKDTree(cloud).query(points, k=k)
+    d, j = d.reshape(len(points), k), j.reshape(len(points), k)
+    near = d <= radius[:, None]
+    count = near.sum(axis=1)
+    w = near[:, :, None].astype(float)
+    nb = cloud[j]
+    mean = (nb * w).sum(axis=1) / np.maximum(count, 1)[:, None]
+    dev = (nb - mean[:, None, :]) * w
+    lam, vec = np.linalg.eigh(np.einsum("nki,nkj->nij", dev, dev))  # ascending
+    planar = (
+        (count >= 3)
+        & (lam[:, 0] <= PLANAR_RATIO * lam[:, 1])
+        & (lam[:, 1] >= LINEAR_RATIO * lam[:, 2])
+    )
+    return vec[:, :, 0].copy(), planar
+
+
+def fit_surface(
+    clouds: list[FloatArray], times: list[float], prior: FloatArray, noise: float
+) -> VelocityFit | None:
+    """Moving plane, vertical cylinder or sphere fitted to the clouds (see module doc)."""
+    if len(clouds) < MIN_CLOUDS:
+        return None
+    pts = np.vstack(clouds)
+    tau = np.concatenate(
+        [np.full(len(c), t - times[-1]) for c, t in zip(clouds, times, strict=True)]
+    )
+    centre = pts.mean(axis=0)
+    p = pts - centre
+    newest = p[len(pts) - len(clouds[-1]) :]
+    bound = FIT_SIGMAS * noise + FIT_SLACK
+    for fit in (_cylinder, _sphere, _plane):
+        res = fit(p, tau, prior, noise, newest)
+        if res is not None and res.scale <= bound:
+            return res
+    return None
+
+
+def point_to_plane(
+    source: FloatArray,
+    target: FloatArray,
+    ages: FloatArray,
+    prior: FloatArray,
+    max_distance: float,
+    noise: float,
+    max_iterations: int = 20,
+    tolerance: float = 1e-4,
+) -> VelocityFit | None:
+    """Velocity from the offset δ of the newest cloud ``source`` against earlier points.
+
+    target : (m, 3) earlier points already moved on to the newest time by ``prior``
+    (m/s), ``ages`` (m,) s how far. Minimises Σ w ((x − δ − y)·n)² over the matches
+    whose target normal is planar; the velocity is prior + δ / age (age the weighted
+    mean age of the matches), variance σ² / (λ·age²).
+    """
+    normals, planar = surface_normals(target, target, np.full(len(target), max_distance))
+    if planar.sum() < 3:
+        return None
+    tgt, nrm, age = target[planar], normals[planar], ages[planar]
+    tree = cKDTree(tgt)
+    delta = np.zeros(3)
+    for _ in range(max_iterations):
+        step = _plane_step(source - delta, tgt, nrm, tree, max_distance, noise)
+        if step is None:
+            return None
+        delta = delta + step[0]
+        if np.linalg.norm(step[0]) < tolerance:
+            break
+    step = _plane_step(source - delta, tgt, nrm, tree, max_distance, noise)
+    if step is None:
+        return None
+    _, info, scale, idx, w = step
+    mean_age = float(np.sum(w * age[idx]) / np.sum(w))
+    lam, vec = _observable(info)
+    src_normals = nrm[tree.query(source - delta)[1]]
+    return VelocityFit(
+        velocity=prior + delta / mean_age,
+        directions=vec,
+        variances=scale**2 / (lam * mean_age**2),
+        model="point-to-plane",
+        scale=scale,
+        points=len(idx),
+        normals=src_normals,
+    )
+
+
+def point_to_point(
+    source: FloatArray,
+    target: FloatArray,
+    age: float,
+    prior: FloatArray,
+    max_distance: float,
+    noise: float,
+    max_iterations: int = 30,
+    tolerance: float = 1e-4,
+) -> VelocityFit | None:
+    """The paper's Huber ICP (6 DoF) between ``source`` (newest) and ``target`` (earlier,
+    moved on by ``prior`` over ``age`` s), in a frame centred on ``source``.
+
+    ``robust_icp`` maps source to target, y ≈ R·x + t; with x centred at 0 the centre
+    moved by δ = −t since the target, so the velocity is prior + δ / age. Information:
+    the Schur complement H_tt − H_tr·H_rr⁻¹·H_rt of its Hessian.
+    """
+    if len(source) < 3 or len(target) < 3:
+        return None
+    centre = source.mean(axis=0)
+    res = robust_icp(
+        source - centre,
+        target - centre,
+        initial_translation=np.zeros(3),
+        max_iterations=max_iterations,
+        tolerance=tolerance,
+    )
+    e, _ = cKDTree(target - centre).query(res.transform(source - centre))
+    ok = e <= max_distance
+    if ok.sum() < 3:
+        return None
+    H = np.asarray(res.hessian)
+    info = H[3:, 3:] - H[3:, :3] @ np.linalg.solve(H[:3, :3] + 1e-9 * np.eye(3), H[:3, 3:])
+    scale = _scale(e[ok], noise)
+    lam, vec = _observable(info)
+    view = source - source.mean(axis=0)
+    return VelocityFit(
+        velocity=prior - np.asarray(res.translation) / age,
+        directions=vec,
+        variances=scale**2 / (lam * age**2),
+        model="point-to-point",
+        scale=scale,
+        points=int(ok.sum()),
+        normals=view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9),
+    )
+
+
+# --- moving primitives --------------------------------------------------------------
+
+
+def _plane(
+    p: FloatArray, tau: FloatArray, prior: FloatArray, noise: float, newest: FloatArray
+) -> VelocityFit | None:
+    """n·p − u·τ − d = 0: n the least-variance axis of p after regressing out [τ, 1]."""
+    if np.ptp(tau) <= 0.0 or len(p) < 6:
+        return None
+    T = np.column_stack([tau, np.ones_like(tau)])
+    w = np.ones(len(p))
+    for _ in range(GN_ITERATIONS):
+        sw = np.sqrt(w)[:, None]
+        coef, *_ = np.linalg.lstsq(T * sw, p * sw, rcond=None)  # (2, 3): p ≈ τ·a + b
+        resid = p - T @ coef
+        lam, vec = np.linalg.eigh((resid * w[:, None]).T @ resid)
+        n = vec[:, 0]
+        e = resid @ n
+        w = _huber(np.abs(e), noise)
+    if lam[0] > PLANAR_RATIO**2 * lam[1]:
+        return None
+    u = float(coef[0] @ n)  # n·v
+    scale = _scale(np.abs(e), noise)
+    info_u = float(np.sum(w * tau**2) - np.sum(w * tau) ** 2 / np.sum(w))  # Σw(τ − τ̄)²
+    if info_u <= 0.0:
+        return None
+    return VelocityFit(
+        velocity=prior + (u - float(prior @ n)) * n,
+        directions=n[:, None],
+        variances=np.array([scale**2 / info_u]),
+        model="plane",
+        scale=scale,
+        points=len(p),
+        normals=np.broadcast_to(n, newest.shape).copy(),
+    )
+
+
+def _cylinder(
+    p: FloatArray, tau: FloatArray, prior: FloatArray, noise: float, newest: FloatArray
+) -> VelocityFit | None:
+    """‖(p − c − v·τ)_xy‖ = R, vertical axis: x = (c_x, c_y, v_x, v_y, R)."""
+    xy = p[:, :2]
+    c0 = _circle_centre(xy - prior[:2] * tau[:, None])
+    if c0 is None:
+        return None
+    x = np.array([c0[0], c0[1], prior[0], prior[1], 0.0])
+    x[4] = float(np.median(np.linalg.norm(xy - x[:2] - x[2:4] * tau[:, None], axis=1)))
+
+    def residual(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        d = xy - x[:2] - x[2:4] * tau[:, None]
+        rho = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        u = d / rho[:, None]
+        J = np.column_stack([-u, -u * tau[:, None], -np.ones(len(d))])
+        return rho - x[4], J
+
+    sol = _gauss_newton(residual, x, noise)
+    if sol is None:
+        return None
+    x, cov, scale = sol
+    if not 0.0 < x[4] <= MAX_RADIUS:
+        return None
+    lam, vec = _observable_cov(cov[2:4, 2:4])
+    dirs = np.vstack([vec, np.zeros((1, vec.shape[1]))])
+    v = np.array([x[2], x[3], prior[2]])
+    d = newest[:, :2] - x[:2]
+    nrm = np.column_stack([d, np.zeros(len(d))])
+    return VelocityFit(
+        velocity=v,
+        directions=dirs,
+        variances=lam,
+        model="cylinder",
+        scale=scale,
+        points=len(p),
+        normals=nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9),
+    )
+
+
+def _sphere(
+    p: FloatArray, tau: FloatArray, prior: FloatArray, noise: float, newest: FloatArray
+) -> VelocityFit | None:
+    """‖p − c − v·τ‖ = R: x = (c, v, R)."""
+    if len(p) < 8:
+        return None
+    c0 = _sphere_centre(p - prior * tau[:, None])
+    if c0 is None:
+        return None
+    x = np.concatenate([c0, prior, [0.0]])
+    x[6] = float(np.median(np.linalg.norm(p - c0 - prior * tau[:, None], axis=1)))
+
+    def residual(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        d = p - x[:3] - x[3:6] * tau[:, None]
+        rho = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        u = d / rho[:, None]
+        J = np.column_stack([-u, -u * tau[:, None], -np.ones(len(d))])
+        return rho - x[6], J
+
+    sol = _gauss_newton(residual, x, noise)
+    if sol is None:
+        return None
+    x, cov, scale = sol
+    if not 0.0 < x[6] <= MAX_RADIUS:
+        return None
+    lam, vec = _observable_cov(cov[3:6, 3:6])
+    d = newest - x[:3]
+    return VelocityFit(
+        velocity=x[3:6].copy(),
+        directions=vec,
+        variances=lam,
+        model="sphere",
+        scale=scale,
+        points=len(p),
+        normals=d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9),
+    )
+
+
+def _gauss_newton(residual, x: FloatArray, noise: float):
+    """Huber-IRLS Gauss–Newton; (x, covariance σ²·(JᵀWJ)⁻¹, σ) or None if singular."""
+    for _ in range(GN_ITERATIONS):
+        e, J = residual(x)
+        w = _huber(np.abs(e), noise)
+        H = (J * w[:, None]).T @ J
+        g = (J * (w * e)[:, None]).sum(axis=0)
+        if np.linalg.cond(H) > 1e10:
+            return None
+        step = np.linalg.solve(H, g)
+        x = x - step
+        if np.linalg.norm(step) < 1e-6:
+            break
+    e, J = residual(x)
+    w = _huber(np.abs(e), noise)
+    H = (J * w[:, None]).T @ J
+    if np.linalg.cond(H) > 1e10:
+        return None
+    scale = _scale(np.abs(e), noise)
+    return x, scale**2 * np.linalg.inv(H), scale
+
+
+def _circle_centre(xy: FloatArray) -> FloatArray | None:
+    """Algebraic (Kåsa) circle fit; None if the points are (nearly) collinear."""
+    A = np.column_stack([2.0 * xy, np.ones(len(xy))])
+    if len(xy) < 3 or np.linalg.cond(A) > 1e6:
+        return None
+    sol, *_ = np.linalg.lstsq(A, (xy**2).sum(axis=1), rcond=None)
+    return sol[:2]
+
+
+def _sphere_centre(p: FloatArray) -> FloatArray | None:
+    A = np.column_stack([2.0 * p, np.ones(len(p))])
+    if np.linalg.cond(A) > 1e6:
+        return None
+    sol, *_ = np.linalg.lstsq(A, (p**2).sum(axis=1), rcond=None)
+    return sol[:3]
+
+
+# --- shared ---------------------------------------------------------------------------
+
+
+def _plane_step(moved, target, normals, tree, max_distance, noise):
+    d, j = tree.query(moved, distance_upper_bound=max_distance)
+    ok = np.isfinite(d)
+    if ok.sum() < 3:
+        return None
+    idx = j[ok]
+    n = normals[idx]
+    e = ((moved[ok] - target[idx]) * n).sum(axis=1)  # signed distance to the plane
+    w = _huber(np.abs(e), noise)
+    info = (n * w[:, None]).T @ n  # Σ w n nᵀ
+    grad = (n * (w * e)[:, None]).sum(axis=0)  # Σ w e n
+    lam, vec = _observable(info)
+    step = vec @ ((vec.T @ grad) / lam) if len(lam) else np.zeros(3)
+    return step, info, _scale(np.abs(e), noise), idx, w
+
+
+def _huber(e: FloatArray, noise: float) -> FloatArray:
+    delta = HUBER_K * max(MAD_TO_SIGMA * float(np.median(e)), noise)
+    return delta / np.maximum(e, delta)
+
+
+def _scale(e: FloatArray, noise: float) -> float:
+    """Residual scale σ: the larger of 1.4826·median|e| and p90|e| / 1.645 (both σ under
+    Gaussian noise), at least the sensor noise. The p90 term keeps a model from being
+    accepted when a large minority of points (a second face of a box) does not fit it."""
+    if not len(e):
+        return math.inf
+    s = max(MAD_TO_SIGMA * float(np.median(e)), float(np.quantile(e, 0.9)) / P90_TO_SIGMA)
+    return max(s, noise)
+
+
+def _observable(info: FloatArray) -> tuple[FloatArray, FloatArray]:
+    lam, vec = np.linalg.eigh(info)
+    keep = lam > OBSERVABLE_FRACTION * max(float(np.trace(info)), 1e-12)
+    return lam[keep], vec[:, keep]
+
+
+def _observable_cov(cov: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Eigen-variances and directions of a (k, k) covariance (all finite ones)."""
+    lam, vec = np.linalg.eigh(cov)
+    keep = np.isfinite(lam) & (lam > 0.0)
+    return lam[keep], vec[:, keep]

@@ -1,0 +1,154 @@
+"""``perception = "tracked"``: segment, track, and give each point its obstacle's velocity.
+
+Per ping: Euclidean clusters (``segmentation``) → tracks with a constant-velocity
+filter fed by registration against each track's model (``tracking``) → the points the
+non-collision check uses:
+
+* every point of the ping, with the velocity of its track;
+* short-term memory: points of the last ``track_memory_time`` seconds that are now
+  outside the sonar's field of view (``Sonar.in_field_of_view``), moved with their
+  track's velocity to the ping time;
+* radius r + min(2·σ_n·``track_widen_time``, r), σ_n the track's velocity standard
+  deviation along the point's surface normal. That is the stated assumption for low
+  confidence: a newly born track (velocity prior σ = max_obstacle_speed / 2 along every
+  direction) gets r doubled; a converged one (σ_n of a few cm/s) about r + 1 m. Motion
+  along a surface (σ large but tangent) does not widen.
+
+The sensor model (beam spacing for the clustering distance, field of view for the
+memory) is the paper's sonar unless ``use_sonar`` gives another (the simulator does).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from evade3d.config import ControllerConfig, SonarConfig
+from evade3d.perception._validate import FloatArray
+from evade3d.perception.base import Perceived
+from evade3d.perception.segmentation import euclidean_clusters
+from evade3d.perception.tracking import Tracker, TrackerConfig
+from evade3d.sonar import Sonar
+
+WIDEN_SIGMAS = 2.0
+LOW_CONFIDENCE_WIDENING = 1.0  # m: points widened more than this are "low confidence"
+MEMORY_VOXEL = 2.0  # m: memory keeps the newest point per voxel of this size
+
+
+@runtime_checkable
+class SonarAware(Protocol):
+    """A perception that models the sonar; the simulator hands it the scenario's."""
+
+    def use_sonar(self, config: SonarConfig) -> None: ...
+
+
+def ray_spacing(config: SonarConfig) -> float:
+    """Angular spacing Δα [rad] of neighbouring beams: the coarser of the two axes."""
+    return max(
+        config.horizontal_fov / config.horizontal_rays, config.vertical_fov / config.vertical_rays
+    )
+
+
+class TrackedPerception:
+    """Per-obstacle tracks; see the module docstring."""
+
+    def __init__(
+        self, config: ControllerConfig, safety_radius: float, sonar: SonarConfig | None = None
+    ) -> None:
+        self.config = config
+        self.safety_radius = float(safety_radius)
+        self.use_sonar(sonar or SonarConfig())
+
+    def use_sonar(self, config: SonarConfig) -> None:
+        """Model this sonar (beam spacing, field of view); forgets every track."""
+        self.sonar = Sonar(config)
+        cfg = self.config
+        self.tracker = Tracker(
+            TrackerConfig(
+                ray_spacing=ray_spacing(config),
+                max_speed=cfg.max_obstacle_speed,
+                accel_std=cfg.track_accel_std,
+                memory_time=cfg.track_memory_time,
+                registration=cfg.track_registration,
+                lag_steps=cfg.icp_lag_steps,
+                noise=max(config.noise_std, 1e-3),
+            )
+        )
+
+    def reset(self) -> None:
+        self.tracker.reset()
+
+    def update(
+        self, time: float, position: FloatArray, psi: float, theta: float, points: FloatArray
+    ) -> Perceived:
+        labels, k = euclidean_clusters(points, position, self.tracker.config.ray_spacing)
+        ids = self.tracker.step(time, position, points, labels, k)
+        tracks = {tr.id: tr for tr in self.tracker.tracks}
+        n = len(points)
+        vel = np.zeros((n, 3))
+        sigma = np.zeros(n)
+        updates = np.zeros(n, dtype=np.int64)
+        for tid in np.unique(ids):
+            tr = tracks[int(tid)]
+            sel = ids == tid
+            vel[sel] = tr.velocity
+            sigma[sel] = tr.kf.std_along(tr.clouds[-1].surface_normals())
+            updates[sel] = tr.updates
+        mem_pts, mem_vel, mem_sigma = self._memory(time, position, psi, theta, ids)
+        all_pts = np.vstack([points, mem_pts])
+        all_vel = np.vstack([vel, mem_vel])
+        all_sigma = np.concatenate([sigma, mem_sigma])
+        widen = np.minimum(
+            WIDEN_SIGMAS * all_sigma * self.config.track_widen_time, self.safety_radius
+        )
+        low = int(np.count_nonzero(widen > LOW_CONFIDENCE_WIDENING))
+        summary = vel[np.argmin(np.linalg.norm(points - position, axis=1))] if n else np.zeros(3)
+        status = f"tracked: {len(tracks)} tracks, {len(mem_pts)} remembered, {low} widened"
+        details = {
+            "tracks": len(tracks),
+            "remembered_points": len(mem_pts),
+            "widened_points": low,
+            "max_widening": float(widen.max()) if len(widen) else 0.0,
+            "assumption": (
+                "points of low-confidence tracks: radius r + min(2σ_n·"
+                f"{self.config.track_widen_time:g} s, r); velocity = track estimate"
+            ),
+            "point_velocities": vel,  # (n, 3) per input point, for evaluation
+            "point_track_updates": updates,  # (n,) registrations fused by its track
+            "point_track_ids": ids,
+            "track_states": {
+                tr.id: (tr.velocity.copy(), tr.velocity_covariance.copy(), tr.confidence())
+                for tr in tracks.values()
+            },
+        }
+        return Perceived(
+            points=all_pts,
+            velocities=all_vel,
+            radii=self.safety_radius + widen,
+            velocity=summary,
+            status=status,
+            details=details,
+        )
+
+    def _memory(
+        self, time: float, position: FloatArray, psi: float, theta: float, ids: np.ndarray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Points of past pings now out of the field of view, moved to ``time``."""
+        horizon = self.config.track_memory_time
+        pts, vel, sig = [], [], []
+        for tr in self.tracker.tracks:
+            for cloud in tr.clouds:
+                if cloud.time >= time or time - cloud.time > horizon:
+                    continue
+                world = tr.now(cloud, time)
+                out = ~self.sonar.in_field_of_view(position, psi, theta, world)
+                if out.any():
+                    pts.append(world[out])
+                    vel.append(np.broadcast_to(tr.velocity, (int(out.sum()), 3)))
+                    sig.append(tr.kf.std_along(cloud.surface_normals()[out]))
+        if not pts:
+            return np.empty((0, 3)), np.empty((0, 3)), np.empty(0)
+        p, v, s = np.vstack(pts[::-1]), np.vstack(vel[::-1]), np.concatenate(sig[::-1])
+        _, keep = np.unique(np.floor(p / MEMORY_VOXEL), axis=0, return_index=True)
+        return p[keep], v[keep], s[keep]

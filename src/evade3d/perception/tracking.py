@@ -1,0 +1,252 @@
+"""Tracks of obstacles across pings: association, birth, death, velocity per track.
+
+A track keeps its clouds of the last ``memory_time`` seconds, inertial frame, each with
+its time, and a velocity filter (``kalman.VelocityKF``). Where a cloud is *now* is
+where it was plus the track's velocity times its age. Per ping (``Tracker.step``):
+
+1. predict every track's filter to the ping time;
+2. association cost of cluster c to track k: the median distance from c's points to
+   k's newest cloud moved on to now; gate: the clustering distance at the cluster's
+   range plus three standard deviations of that prediction (velocity std × age);
+   one-to-one assignment by ``scipy.optimize.linear_sum_assignment``;
+3. a cluster left over that falls within the gate of a matched track is a fragment of
+   it (an oblique wall split by the clustering rule) and joins its measurement; a
+   track left over that falls within the gate of a matched cluster is a duplicate and
+   is dropped (merge); every other cluster is born as a new track;
+4. estimate each matched track's velocity (``registration``: ``surface``,
+   ``point-to-plane`` or ``point-to-point``) and fuse it in its filter;
+5. tracks not seen for ``memory_time`` die.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
+
+from evade3d.perception._validate import FloatArray
+from evade3d.perception.kalman import VelocityKF
+from evade3d.perception.registration import (
+    FIT_SIGMAS,
+    FIT_SLACK,
+    VelocityFit,
+    fit_surface,
+    point_to_plane,
+    point_to_point,
+)
+from evade3d.perception.segmentation import cluster_distance
+
+MODEL_PINGS = 6  # clouds of a track an estimate uses (the newest and five before)
+GATE_SIGMAS = 3.0
+_NO_MATCH = 1e9
+
+
+@dataclass(eq=False)
+class Cloud:
+    """One ping's points of a track, inertial frame, the time seen and the sensor position;
+    ``normals`` (n, 3) from the velocity fit of that ping, else the view directions."""
+
+    time: float
+    points: FloatArray  # (n, 3)
+    sensor: FloatArray  # (3,)
+    normals: FloatArray | None = None
+
+    def surface_normals(self) -> FloatArray:
+        if self.normals is not None:
+            return self.normals
+        view = self.points - self.sensor
+        return view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+
+
+@dataclass(eq=False)
+class Track:
+    """One obstacle: its recent clouds and its velocity filter."""
+
+    id: int
+    born: float
+    kf: VelocityKF
+    time: float  # the filter's time
+    clouds: deque[Cloud] = field(default_factory=deque)
+    last_fit: VelocityFit | None = None
+
+    @property
+    def last_seen(self) -> float:
+        return self.clouds[-1].time
+
+    @property
+    def updates(self) -> int:
+        """Velocity estimates fused so far."""
+        return self.kf.updates
+
+    @property
+    def velocity(self) -> FloatArray:
+        return self.kf.v
+
+    @property
+    def velocity_covariance(self) -> FloatArray:
+        return self.kf.P
+
+    def now(self, cloud: Cloud, time: float) -> FloatArray:
+        """(n, 3) the cloud's points moved on to ``time`` with the track's velocity."""
+        return cloud.points + self.kf.v * (time - cloud.time)
+
+    def confidence(self) -> float:
+        """1 − (largest velocity std along the last fit's observable directions / prior
+        std), in [0, 1]; 0 before any fit. Directions no fit observes are left out:
+        motion along a surface does not move it."""
+        fit = self.last_fit
+        if fit is None or fit.directions.shape[1] == 0:
+            return 0.0
+        std = float(self.kf.std_along(fit.directions.T).max())
+        return float(np.clip(1.0 - std / math.sqrt(self.kf.prior_var), 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    ray_spacing: float  # rad, Δα of the sonar
+    max_speed: float  # m/s, known maximum obstacle speed: prior std = max_speed / 2
+    accel_std: float  # m/s², process noise of the velocity filter
+    memory_time: float  # s, T: clouds kept, and life of an unseen track
+    registration: str  # "surface", "point-to-plane" or "point-to-point"
+    lag_steps: int = 2  # k_d of the point-to-point estimator
+    noise: float = 0.05  # m, sensor noise: floor of every residual scale
+
+
+class Tracker:
+    """Multi-obstacle tracker; ``step`` once per ping with its clusters."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.config = config
+        self.tracks: list[Track] = []
+        self._next_id = 0
+
+    def reset(self) -> None:
+        self.tracks = []
+        self._next_id = 0
+
+    def step(
+        self, time: float, sensor: FloatArray, points: FloatArray, labels: np.ndarray, k: int
+    ) -> np.ndarray:
+        """Update the tracks with one ping's clusters; returns (n,) each point's track id."""
+        cfg = self.config
+        for tr in self.tracks:
+            tr.kf.predict(time - tr.time)
+            tr.time = time
+        clusters = [np.flatnonzero(labels == c) for c in range(k)]
+        ranges = np.linalg.norm(points - sensor, axis=1)
+        cost, gate = self._costs(time, points, ranges, clusters)
+        members: dict[int, list[int]] = {}
+        if cost.size:
+            rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, _NO_MATCH))
+            for r, c in zip(rows, cols, strict=True):
+                if cost[r, c] <= gate[r, c]:
+                    members[c] = [r]
+        matched = {r for rs in members.values() for r in rs}
+        for r in range(len(clusters)):  # fragments join the matched track nearest to them
+            if r in matched or not members:
+                continue
+            best = min(members, key=lambda c: cost[r, c])
+            if cost[r, best] <= gate[r, best]:
+                members[best].append(r)
+                matched.add(r)
+        dup = {
+            c
+            for c in range(len(self.tracks))
+            if c not in members and any(cost[r, c] <= gate[r, c] for r in matched)
+        }
+        track_of_point = np.full(len(points), -1, dtype=np.int64)
+        for c, rs in members.items():
+            idx = np.concatenate([clusters[r] for r in rs])
+            self._update(self.tracks[c], time, sensor, points[idx], ranges[idx])
+            track_of_point[idx] = self.tracks[c].id
+        survivors = [
+            tr
+            for c, tr in enumerate(self.tracks)
+            if c not in dup and time - tr.last_seen <= cfg.memory_time
+        ]
+        for r, idx in enumerate(clusters):
+            if r not in matched:
+                tr = Track(
+                    id=self._next_id,
+                    born=time,
+                    time=time,
+                    kf=VelocityKF(prior_std=cfg.max_speed / 2.0, accel_std=cfg.accel_std),
+                )
+                tr.clouds.append(Cloud(time, points[idx], sensor))
+                self._next_id += 1
+                survivors.append(tr)
+                track_of_point[idx] = tr.id
+        self.tracks = survivors
+        return track_of_point
+
+    def _costs(
+        self, time: float, points: FloatArray, ranges: FloatArray, clusters: list[np.ndarray]
+    ) -> tuple[FloatArray, FloatArray]:
+        m, n = len(clusters), len(self.tracks)
+        cost = np.full((m, n), np.inf)
+        gate = np.zeros((m, n))
+        reach = [
+            float(cluster_distance(np.median(ranges[idx]), self.config.ray_spacing))
+            for idx in clusters
+        ]
+        for c, tr in enumerate(self.tracks):
+            newest = tr.clouds[-1]
+            tree = cKDTree(tr.now(newest, time))
+            age = time - newest.time
+            sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1])) * age
+            for r, idx in enumerate(clusters):
+                d, _ = tree.query(points[idx])
+                cost[r, c] = float(np.median(d))
+                gate[r, c] = reach[r] + GATE_SIGMAS * sigma
+        return cost, gate
+
+    def _update(
+        self, tr: Track, time: float, sensor: FloatArray, pts: FloatArray, ranges: FloatArray
+    ) -> None:
+        cfg = self.config
+        history = list(tr.clouds)[-(MODEL_PINGS - 1) :]
+        tr.clouds.append(Cloud(time, pts, sensor))
+        while time - tr.clouds[0].time > cfg.memory_time:
+            tr.clouds.popleft()
+        fit = self._estimate(tr, history, time, pts, ranges)
+        if fit is None or fit.scale > FIT_SIGMAS * cfg.noise + FIT_SLACK:
+            return  # no estimate, or one whose residuals say it does not explain the cloud
+        tr.last_fit = fit
+        tr.clouds[-1].normals = fit.normals
+        inflation = len(history) + 1 if fit.model in ("plane", "cylinder", "sphere") else 1
+        tr.kf.update(fit.velocity, fit.directions, fit.variances * inflation)
+
+    def _estimate(
+        self,
+        tr: Track,
+        history: list[Cloud],
+        time: float,
+        pts: FloatArray,
+        ranges: FloatArray,
+    ) -> VelocityFit | None:
+        cfg = self.config
+        reach = float(cluster_distance(np.median(ranges), cfg.ray_spacing))
+        v = tr.kf.v
+        if cfg.registration == "point-to-point":
+            if len(history) < cfg.lag_steps:
+                return None
+            lagged = history[-cfg.lag_steps]
+            age = time - lagged.time
+            return point_to_point(pts, tr.now(lagged, time), age, v, reach, cfg.noise)
+        if cfg.registration == "surface":
+            fit = fit_surface(
+                [c.points for c in history] + [pts],
+                [c.time for c in history] + [time],
+                v,
+                cfg.noise,
+            )
+            return fit
+        if not history:
+            return None
+        target = np.vstack([tr.now(c, time) for c in history])
+        ages = np.concatenate([np.full(len(c.points), time - c.time) for c in history])
+        return point_to_plane(pts, target, ages, v, reach, cfg.noise)
