@@ -138,11 +138,12 @@ def build_parser() -> argparse.ArgumentParser:
 def _command_modules():
     """``register(subparsers)`` of the commands that live in their own modules; each
     sets ``func(args) -> exit status`` on its parser. Imports stay inside ``func``."""
+    from evade3d.bench import register as bench
     from evade3d.evaluation.command import register as sweep
     from evade3d.interop.replay_cli import register as replay
     from evade3d.viewer.command import register as view
 
-    return [sweep, view, replay]
+    return [sweep, view, replay, bench]
 
 
 def main(argv: list[str] | None = None) -> int:

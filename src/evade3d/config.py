@@ -83,7 +83,7 @@ class ControllerConfig(Model):
 
     method: Literal["paper", "evade3d", "none", "apf", "vo", "dwa"] = "paper"  # METHODS
     perception: Literal["paper", "tracked"] = "paper"  # obstacle motion (perception/)
-    implementation: Literal["reference"] = "reference"  # Lemma 1 checker (control/safety.py)
+    implementation: Literal["reference", "fast"] = "fast"  # Lemma 1 checker (safety.py, fast.py)
     horizon_steps: PositiveInt = 80  # k_p
     grid: PositiveInt = 10  # N
     max_collision_count: Annotated[int, Strict(), Field(ge=0)] = 100  # maxColNum

@@ -17,9 +17,11 @@ from evade3d.baselines import BASELINES
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control import paper
 from evade3d.control.cost_search import CostSearch
+from evade3d.control.fast import FastChecker
 from evade3d.control.limits import VehicleLimits, speed_window, turn_limit
 from evade3d.control.safety import LemmaChecker
 from evade3d.control.situation import Decision, Situation
+from evade3d.control.thinning import thin_cloud
 from evade3d.errors import InputError
 from evade3d.geometry import FloatArray, yaw_pitch
 from evade3d.perception.base import Perception
@@ -28,7 +30,7 @@ from evade3d.perception.tracked import TrackedPerception
 
 BRANCHES = ("goal", "max-turn", "algorithm-1", "algorithm-2", "fallback")
 METHODS = {"paper": paper.decide, "evade3d": CostSearch, **BASELINES}
-CHECKERS: dict[str, type[LemmaChecker]] = {"reference": LemmaChecker}
+CHECKERS: dict[str, type[LemmaChecker]] = {"reference": LemmaChecker, "fast": FastChecker}
 PERCEPTIONS = {"paper": PaperPerception, "tracked": TrackedPerception}
 
 
@@ -143,6 +145,7 @@ class Evader:
         v = _vector("velocity", velocity)
         g = _vector("goal", goal)
         pts, dropped = clean_points(points)
+        pts, thinned = thin_cloud(pts)  # huge clouds: conservative voxel downsampling
         self._last_time = t
 
         psi, theta, notes = self._heading(v, q, g)
@@ -152,7 +155,7 @@ class Evader:
             q,
             seen.points,
             seen.velocities,
-            seen.radii,
+            seen.radii + thinned.inflation,
             self.horizon,
             self.config.max_collision_count,
         )
@@ -163,7 +166,7 @@ class Evader:
             goal=g,
             points=seen.points,
             point_velocities=seen.velocities,
-            point_radii=seen.radii,
+            point_radii=checker.radii,
             psi=psi,
             theta=theta,
             window=window,
@@ -195,7 +198,7 @@ class Evader:
             speed_window=(window.low, window.high),
             state_outside_limits=window.recovering,
             notes=notes,
-            details={**seen.details, **decision.details},
+            details={**seen.details, **decision.details, **thinned.details},
         )
         if np.linalg.norm(cmd) > 0:
             self._last_heading = yaw_pitch(cmd)

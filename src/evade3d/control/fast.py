@@ -1,0 +1,311 @@
+"""A fast Lemma 1 checker that decides exactly as the literal reference.
+
+``FastChecker`` (``implementation = "fast"``) returns the same ``counts`` (col() capped
+at maxColNum + 1) and the same ``first_safe`` index as ``safety.LemmaChecker``. It does
+not approximate; it avoids work.
+
+1. The points are binned into an octree of cells: voxels of side h·2^l (h = r_min / 2,
+   levels l = 0 … L), one tree per velocity group (points assumed to move alike). A cell
+   keeps its centroid c, the largest distance ρ of its points from c, its smallest and
+   largest radius, its size and ν, the largest difference between a point's velocity and
+   the cell's velocity u.
+2. For candidate v the cell's segment is L(0, (v − u)·k_p·dt). By the triangle
+   inequality every point p of the cell satisfies
+   |dist(p, L_p) − dist(c, L)| <= ρ + ν·k_p·dt, so a cell is
+   * *sure-fail* when dist(c, L) + ρ + ν·k_p·dt <= r_min − margin: all its points fail;
+   * *sure-safe* when dist(c, L) − ρ − ν·k_p·dt > r_max + margin: none fails;
+   * otherwise its children are classified, and at the finest level its points are
+     tested one by one with the reference's own arithmetic (``segment_clearance_sq``), so
+     a borderline point is decided bit for bit alike.
+   The margin (>= 1 mm) is far above the float error of both computations.
+3. col() only matters up to maxColNum + 1, and ``first_safe`` only up to one failing
+   point: a candidate whose sure-fail cells already hold that many points leaves the
+   traversal. ``first_safe`` walks the candidates in search order in growing batches and
+   stops at the first batch holding a safe one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from evade3d.control.safety import LemmaChecker, segment_clearance_sq
+from evade3d.geometry import FloatArray
+
+_PAIR_ELEMENTS = 400_000  # candidate-point pairs tested exactly per numpy batch
+_FIRST_BATCH = 32  # first_safe: candidates in the first batch (doubling up to _MAX_BATCH)
+_MAX_BATCH = 1024
+_COUNT_BATCH = 1024  # counts: candidates per traversal
+_TOP_CELLS = 48  # the octree stops growing once a level has at most this many cells
+_MAX_LEVELS = 10
+_AXIS_BITS = 19  # Morton code bits per axis (3 × 19 = 57 bits)
+_EXACT_GROUPS = 64  # up to this many distinct point velocities are grouped exactly
+_VELOCITY_QUANTUM = 0.05  # m/s, velocity bins beyond that (ν > 0 then widens the test)
+
+
+class FastChecker(LemmaChecker):
+    """The reference's decisions with octree pruning and early exit (see the module doc)."""
+
+    name = "fast"
+
+    def __init__(
+        self,
+        position: FloatArray,
+        points: FloatArray,
+        point_velocities: FloatArray,
+        radii: FloatArray,
+        horizon: float,
+        max_count: int,
+    ) -> None:
+        super().__init__(position, points, point_velocities, radii, horizon, max_count)
+        self._tree: _Octree | None = None
+
+    def counts(self, candidates: FloatArray) -> np.ndarray:
+        """col() of Algorithm 4 for each candidate (capped at maxColNum + 1)."""
+        candidates = np.asarray(candidates, dtype=float)
+        if len(self.points) == 0:
+            return np.zeros(len(candidates), dtype=np.int64)
+        out = np.empty(len(candidates), dtype=np.int64)
+        for lo in range(0, len(candidates), _COUNT_BATCH):
+            out[lo : lo + _COUNT_BATCH] = self._capped_counts(
+                candidates[lo : lo + _COUNT_BATCH], self.max_count + 1
+            )
+        return out
+
+    def first_safe(self, candidates: FloatArray) -> int | None:
+        """Index of the first candidate that meets the requirement for every point."""
+        candidates = np.asarray(candidates, dtype=float)
+        if len(candidates) == 0:
+            return None
+        if len(self.points) == 0:
+            return 0
+        lo, batch = 0, _FIRST_BATCH
+        while lo < len(candidates):
+            hits = np.flatnonzero(self._capped_counts(candidates[lo : lo + batch], 1) == 0)
+            if len(hits):
+                return lo + int(hits[0])
+            lo += batch
+            batch = min(2 * batch, _MAX_BATCH)
+        return None
+
+    # -- internals ---------------------------------------------------------------
+
+    def _octree(self) -> _Octree:
+        if self._tree is None:
+            self._tree = _Octree.build(
+                self.points - self.position, self.point_velocities, self.radii, self.horizon
+            )
+        return self._tree
+
+    def _capped_counts(self, cands: FloatArray, need: int) -> np.ndarray:
+        """min(col(v), need) for each row of ``cands``, exactly as the reference."""
+        tree = self._octree()
+        m = len(cands)
+        count = np.zeros(m)
+        top = tree.levels[-1]
+        rows = np.repeat(np.arange(m), top.num_cells)
+        cols = np.tile(np.arange(top.num_cells), m)
+        for depth in range(len(tree.levels) - 1, -1, -1):
+            level = tree.levels[depth]
+            sure, maybe = level.classify(cands, rows, cols, self.horizon, tree.margin)
+            if sure.any():
+                count += np.bincount(rows[sure], weights=level.size[cols[sure]], minlength=m)
+            keep = maybe & (count[rows] < need)
+            rows, cols = rows[keep], cols[keep]
+            if len(rows) == 0:
+                break
+            if depth > 0:
+                rows, cols = level.children(rows, cols)
+            else:
+                count += self._leaf_counts(cands, rows, cols, level, m)
+        return np.minimum(count, need).astype(np.int64)
+
+    def _leaf_counts(
+        self, cands: FloatArray, rows: np.ndarray, cols: np.ndarray, level: _Level, m: int
+    ) -> np.ndarray:
+        """Failing points of the given (candidate, finest cell) pairs, per candidate."""
+        out = np.zeros(m)
+        n_pts = level.count[cols]
+        ends = np.cumsum(n_pts)
+        cuts = np.searchsorted(ends, np.arange(0, ends[-1], _PAIR_ELEMENTS), side="right")
+        cuts = np.append(np.unique(cuts), len(cols))
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            pair_rows = np.repeat(rows[a:b], n_pts[a:b])
+            first = np.repeat(level.start[cols[a:b]] - (ends[a:b] - n_pts[a:b]), n_pts[a:b])
+            idx = self._octree().order[first + np.arange(len(pair_rows)) + ends[a] - n_pts[a]]
+            fails = self._exact(cands[pair_rows], idx)
+            out += np.bincount(pair_rows[fails], minlength=m)
+        return out
+
+    def _exact(self, cands: FloatArray, idx: np.ndarray) -> np.ndarray:
+        """The reference's test for candidate-point pairs (one candidate row per point)."""
+        rel = self.points[idx] - self.position
+        disp = (cands - self.point_velocities[idx]) * self.horizon
+        clear = segment_clearance_sq(rel, disp[None, :, :])[0]
+        return clear <= self.radii[idx] * self.radii[idx]
+
+
+@dataclass(frozen=True, eq=False)
+class _Level:
+    """The cells of one octree level, with the bounds used by the pruning tests."""
+
+    start: np.ndarray  # (C,) first point of the cell, into the sorted order
+    count: np.ndarray  # (C,) int, points
+    size: FloatArray  # (C,) float, points
+    centre: FloatArray  # (C, 3) centroid, relative to the vehicle
+    centre_sq: FloatArray  # (C,)
+    velocity: FloatArray  # (C, 3) the cell's velocity u
+    slack: FloatArray  # (C,) ρ + ν·k_p·dt
+    r_min: FloatArray
+    r_max: FloatArray
+    child_first: np.ndarray  # (C,) first cell of the level below (unused at level 0)
+    child_count: np.ndarray
+
+    @property
+    def num_cells(self) -> int:
+        return len(self.start)
+
+    def classify(
+        self,
+        cands: FloatArray,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        horizon: float,
+        margin: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Sure-fail and undecided masks of (candidate row, cell) pairs."""
+        d = (cands[rows] - self.velocity[cols]) * horizon
+        c = self.centre[cols]
+        pd = np.einsum("ij,ij->i", d, c)
+        dd = np.einsum("ij,ij->i", d, d)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            s = np.where(dd > 0.0, np.clip(pd / dd, 0.0, 1.0), 0.0)
+        dist = np.sqrt(np.maximum(self.centre_sq[cols] - 2.0 * s * pd + s * s * dd, 0.0))
+        slack = self.slack[cols] + margin
+        sure = dist + slack <= self.r_min[cols]
+        maybe = ~sure & (dist - slack <= self.r_max[cols])
+        return sure, maybe
+
+    def children(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(candidate row, child cell) pairs for every child of each given pair."""
+        n = self.child_count[cols]
+        ends = np.cumsum(n)
+        offsets = np.arange(ends[-1]) - np.repeat(ends - n, n)
+        return np.repeat(rows, n), np.repeat(self.child_first[cols], n) + offsets
+
+
+@dataclass(frozen=True, eq=False)
+class _Octree:
+    order: np.ndarray  # point indices sorted so that every cell is a contiguous run
+    levels: tuple[_Level, ...]  # finest first
+    margin: float
+
+    @classmethod
+    def build(
+        cls, rel: FloatArray, velocities: FloatArray, radii: FloatArray, horizon: float
+    ) -> _Octree:
+        group, group_velocity = _velocity_groups(velocities)
+        low = rel.min(axis=0)
+        extent = float((rel.max(axis=0) - low).max())
+        h = max(float(radii.min()) / 2.0, extent / 2.0**_AXIS_BITS * (1.0 + 1e-9), 1e-6)
+        vox = np.minimum(np.floor((rel - low) / h).astype(np.int64), 2**_AXIS_BITS - 1)
+        code = _morton(vox)
+        order = np.lexsort((code, group)) if len(group_velocity) > 1 else np.argsort(code)
+        code, group = code[order], group[order]
+        p, r = rel[order], radii[order]
+        v = np.asarray(velocities, dtype=float)[order]
+        levels: list[_Level] = []
+        below: np.ndarray | None = None
+        for depth in range(_MAX_LEVELS):
+            key = code >> np.int64(3 * depth)
+            new = np.r_[True, (key[1:] != key[:-1]) | (group[1:] != group[:-1])]
+            start = np.flatnonzero(new)
+            levels.append(_level(start, p, r, v, group, group_velocity, horizon, below))
+            below = start
+            if len(start) <= _TOP_CELLS or 3 * (depth + 1) >= 3 * _AXIS_BITS:
+                break
+        scale = float(np.abs(rel).max()) + horizon * (
+            float(np.abs(group_velocity).max(initial=0.0)) + 100.0
+        )
+        return cls(order=order, levels=tuple(levels), margin=1e-3 + 1e-7 * scale)
+
+
+def _level(
+    start: np.ndarray,
+    p: FloatArray,
+    r: FloatArray,
+    v: FloatArray,
+    group: np.ndarray,
+    group_velocity: FloatArray,
+    horizon: float,
+    below: np.ndarray | None,
+) -> _Level:
+    n = len(p)
+    count = np.diff(np.r_[start, n])
+    centre = np.add.reduceat(p, start, axis=0) / count[:, None]
+    cell_of = np.repeat(np.arange(len(start)), count)
+    spread = np.maximum.reduceat(np.linalg.norm(p - centre[cell_of], axis=1), start)
+    u = group_velocity[group[start]]
+    nu = np.maximum.reduceat(np.linalg.norm(v - u[cell_of], axis=1), start)
+    if below is None:
+        child_first = child_count = np.zeros(len(start), dtype=np.int64)
+    else:
+        child_first = np.searchsorted(below, start)
+        child_count = np.diff(np.r_[child_first, len(below)])
+    return _Level(
+        start=start,
+        count=count,
+        size=count.astype(float),
+        centre=centre,
+        centre_sq=np.einsum("ij,ij->i", centre, centre),
+        velocity=u,
+        slack=spread + nu * horizon,
+        r_min=np.minimum.reduceat(r, start),
+        r_max=np.maximum.reduceat(r, start),
+        child_first=child_first,
+        child_count=child_count,
+    )
+
+
+def _spread_bits(x: np.ndarray) -> np.ndarray:
+    """Every bit of a 21-bit integer moved to every third position (Morton code)."""
+    x = x.astype(np.uint64)
+    for shift, mask in (
+        (32, 0x1F00000000FFFF),
+        (16, 0x1F0000FF0000FF),
+        (8, 0x100F00F00F00F00F),
+        (4, 0x10C30C30C30C30C3),
+        (2, 0x1249249249249249),
+    ):
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
+
+
+def _morton(vox: np.ndarray) -> np.ndarray:
+    """(n,) int64 Z-order code of (n, 3) voxel indices: octree cells are contiguous runs."""
+    code = (
+        (_spread_bits(vox[:, 0]) << np.uint64(2))
+        | (_spread_bits(vox[:, 1]) << np.uint64(1))
+        | _spread_bits(vox[:, 2])
+    )
+    return code.astype(np.int64)
+
+
+def _velocity_groups(velocities: FloatArray) -> tuple[np.ndarray, FloatArray]:
+    """(n,) group index and (G, 3) velocity of each group.
+
+    Identical velocities form a group (one broadcast velocity: a single group); beyond
+    ``_EXACT_GROUPS`` distinct ones, velocities are binned and each bin takes the
+    velocity of its first point (the cells' ν then covers the difference).
+    """
+    n = len(velocities)
+    v = np.asarray(velocities, dtype=float)
+    if v.strides[0] == 0 or bool(np.all(v == v[0])):
+        return np.zeros(n, dtype=np.int64), v[:1].copy()
+    uniq, inverse = np.unique(v, axis=0, return_inverse=True)
+    if len(uniq) <= _EXACT_GROUPS:
+        return inverse.ravel().astype(np.int64), uniq
+    q = np.floor(v / _VELOCITY_QUANTUM).astype(np.int64)
+    _, first, inverse = np.unique(q, axis=0, return_index=True, return_inverse=True)
+    return inverse.ravel().astype(np.int64), v[first]
