@@ -49,13 +49,15 @@ def test_conflict_times_match_a_sampled_oracle():
         vo = rng.normal(size=(30, 3)) * 2
         cands = rng.normal(size=(10, 3)) * 5
         radii = rng.uniform(3, 12, size=30)
-        ttc, margin = conflict_times(Q, cands, pts, vo, radii, 60.0)
+        ttc, margin, intrusion = conflict_times(Q, cands, pts, vo, radii, 60.0, 3.0)
         t = np.linspace(0, 60.0, 60001)
         for i, c in enumerate(cands):
             rel = (pts - Q)[:, None, :] - (c - vo)[:, None, :] * t[None, :, None]
             d = np.linalg.norm(rel, axis=-1)
             assert margin[i] == pytest.approx((d.min(axis=1) - radii).min(), abs=1e-3)
-            inside = d <= radii[:, None]
+            short = d[:, t <= 3.0].min(axis=1)
+            assert intrusion[i] == pytest.approx(max(0.0, (radii - short).max()), abs=1e-3)
+            inside = (d <= radii[:, None]) & (d[:, :1] > radii[:, None])  # entering later
             if inside.any():
                 first = t[np.argmax(inside, axis=1)][inside.any(axis=1)].min()
                 assert ttc[i] == pytest.approx(first, abs=2e-3)
@@ -102,8 +104,26 @@ def test_no_safe_candidate_buys_the_most_time():
     d = CostSearch()(s)
     assert d.branch == "fallback" and d.collision_count > 0
     vel, _, _ = CostSearch().candidates(s)
-    ttc, _ = conflict_times(Q, vel, pts, s.point_velocities, s.point_radii, s.horizon)
-    assert d.details["chosen"]["ttc"] == pytest.approx(ttc.max(), abs=1e-6)
+    ttc, _, intr = conflict_times(Q, vel, pts, s.point_velocities, s.point_radii, s.horizon, 3.0)
+    chosen = d.details["chosen"]
+    assert chosen["intrusion"] == pytest.approx(intr.min(), abs=1e-3)
+    least = np.round(intr, 3) == np.round(intr.min(), 3)
+    assert chosen["ttc"] == pytest.approx(ttc[least].max(), abs=1e-6)
+
+
+def test_inside_a_sphere_it_recedes_rather_than_pushes_on_to_the_goal():
+    # a wall 8 m ahead (within r = 10) between the vehicle and the goal
+    a = np.arange(-60.0, 61.0, 2.0)
+    yy, zz = np.meshgrid(a, a)
+    wall = np.column_stack([np.full(yy.size, 8.0), 50.0 + yy.ravel(), 10.0 + zz.ravel()])
+    v = np.array([6.0, 0.0, 0.0])
+    s = situation(v, wall, np.zeros(3), goal=np.array([300.0, 50.0, 10.0]))
+    d = CostSearch()(s)
+    assert d.branch == "fallback"
+    # no candidate can turn away by more than α·dt: it takes the slowest approach
+    vel, _, _ = CostSearch().candidates(s)
+    assert d.command[0] == pytest.approx(vel[:, 0].min(), abs=1e-9)
+    assert 2.0 <= d.details["chosen"]["intrusion"] <= 2.0 + 3.0 * d.command[0] + 1e-9
 
 
 def test_side_hysteresis_keeps_the_chosen_side():

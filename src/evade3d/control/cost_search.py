@@ -7,9 +7,11 @@ and pitch together, and the goal command — and chooses:
 
 1. among the candidates safe over the full horizon (Lemma 1, the same checker as the
    paper), the one of least cost ``J`` (terms below, each about 0..1);
-2. when none is safe, the one that buys the most time: the latest first predicted
-   conflict (time to enter any point's sphere, the point's radius already widened
-   for velocity uncertainty by perception), then the shallowest intrusion, then J.
+2. when none is safe, the one that buys the most time: first the least intrusion
+   into any point's sphere within the next ``ESCAPE_STEPS`` steps (already inside a
+   sphere, receding beats approaching), then the latest first predicted conflict
+   (time to enter a sphere; radii already widened for velocity uncertainty by
+   perception), then the largest margin, then J.
 
 Cost terms (weights in :class:`CostWeights`):
 
@@ -39,6 +41,7 @@ from evade3d.geometry import FloatArray, rot_yaw_pitch
 
 _CHUNK_ELEMENTS = 2_000_000
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
+ESCAPE_STEPS = 3  # steps ahead in which an unsafe candidate's intrusion is weighed first
 
 
 @dataclass(frozen=True)
@@ -59,19 +62,24 @@ def conflict_times(
     velocities: FloatArray,
     radii: FloatArray,
     horizon: float,
-) -> tuple[FloatArray, FloatArray]:
-    """Time of the first predicted conflict and the clearance margin per candidate.
+    escape_time: float = 0.0,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Time of the first predicted conflict, clearance margin and near-term intrusion.
 
     For a point p (relative to the vehicle) moving at v_O and a candidate c, the
-    relative position at τ is p − (c − v_O)τ. Returns ttc : (m,) the smallest τ in
-    [0, horizon] where some point comes within its radius (inf if none), and
-    margin : (m,) min over points of (closest approach within the horizon − radius).
+    relative position at τ is p − (c − v_O)τ. Returns, per candidate (m,):
+    ttc, the smallest τ in [0, horizon] where a point now outside its sphere enters
+    it (inf if none); margin, min over points of (closest approach within the
+    horizon − radius); intrusion, max over points of (radius − closest approach
+    within [0, escape_time]), floored at 0 (how deep it is, or gets, in the next
+    seconds: for a point already inside, receding keeps it at today's depth).
     """
     m, n = len(candidates), len(points)
     ttc = np.full(m, np.inf)
     margin = np.full(m, np.inf)
+    intrusion = np.zeros(m)
     if n == 0:
-        return ttc, margin
+        return ttc, margin, intrusion
     p = points - position
     pp = np.einsum("nk,nk->n", p, p)
     r2 = radii * radii
@@ -85,11 +93,13 @@ def conflict_times(
             d2 = np.maximum(pp - 2 * tau * pw + tau * tau * ww, 0.0)
             disc = pw * pw - ww * (pp - r2)
             enter = np.where(ww > 0, (pw - np.sqrt(np.maximum(disc, 0.0))) / ww, np.inf)
-        enter = np.where(pp <= r2, 0.0, enter)
-        hits = (pp <= r2) | ((disc >= 0) & (pw > 0) & (enter <= horizon))
+            tau_s = np.where(ww > 0, np.clip(pw / ww, 0.0, escape_time), 0.0)
+            d2_s = np.maximum(pp - 2 * tau_s * pw + tau_s * tau_s * ww, 0.0)
+        hits = (pp > r2) & (disc >= 0) & (pw > 0) & (enter <= horizon)
         ttc[lo : lo + step] = np.where(hits, enter, np.inf).min(axis=1)
         margin[lo : lo + step] = (np.sqrt(d2) - radii).min(axis=1)
-    return ttc, margin
+        intrusion[lo : lo + step] = np.maximum(radii - np.sqrt(d2_s), 0.0).max(axis=1)
+    return ttc, margin, intrusion
 
 
 class CostSearch:
@@ -125,8 +135,14 @@ class CostSearch:
         vel, yaw_off, pitch_off = self.candidates(s)
         counts = s.checker.counts(vel)
         safe = counts == 0
-        ttc, margin = conflict_times(
-            s.position, vel, s.points, s.point_velocities, s.point_radii, s.horizon
+        ttc, margin, intrusion = conflict_times(
+            s.position,
+            vel,
+            s.points,
+            s.point_velocities,
+            s.point_radii,
+            s.horizon,
+            ESCAPE_STEPS * s.dt,
         )
         terms = self._terms(s, vel, yaw_off, margin, ttc[0] <= s.horizon)
         w = self.weights
@@ -134,9 +150,11 @@ class CostSearch:
         if safe.any():
             order = np.lexsort((np.arange(len(vel)), cost, ~safe))
             branch = "goal" if safe[0] and order[0] == 0 else "cost"
-        else:  # buy the most time, then the shallowest intrusion, then the cost
+        else:  # least intrusion in the next steps, then the most time, then the cost
             t_rank = np.round(np.minimum(ttc, s.horizon), 6)
-            order = np.lexsort((np.arange(len(vel)), cost, -np.round(margin, 6), -t_rank))
+            order = np.lexsort(
+                (np.arange(len(vel)), cost, -np.round(margin, 6), -t_rank, np.round(intrusion, 3))
+            )
             branch = "fallback"
         best, runner = int(order[0]), int(order[1]) if len(order) > 1 else int(order[0])
         side = int(terms["_side"][best]) if "_side" in terms else 0
@@ -148,6 +166,7 @@ class CostSearch:
                 "cost": float(cost[i]),
                 "ttc": float(ttc[i]),
                 "margin": float(margin[i]),
+                "intrusion": float(intrusion[i]),
                 "safe": bool(safe[i]),
                 **{k: float(v[i]) for k, v in terms.items() if not k.startswith("_")},
             }
