@@ -33,6 +33,7 @@ import numpy as np
 from evade3d.control.safety import LemmaChecker, segment_clearance_sq
 from evade3d.geometry import FloatArray
 
+_SMALL_PAIRS = 20_000  # candidates × points below which the reference itself is faster
 _PAIR_ELEMENTS = 400_000  # candidate-point pairs tested exactly per numpy batch
 _FIRST_BATCH = 32  # first_safe: candidates in the first batch (doubling up to _MAX_BATCH)
 _MAX_BATCH = 1024
@@ -66,6 +67,8 @@ class FastChecker(LemmaChecker):
         candidates = np.asarray(candidates, dtype=float)
         if len(self.points) == 0:
             return np.zeros(len(candidates), dtype=np.int64)
+        if len(self.points) * len(candidates) <= _SMALL_PAIRS:
+            return super().counts(candidates)
         out = np.empty(len(candidates), dtype=np.int64)
         for lo in range(0, len(candidates), _COUNT_BATCH):
             out[lo : lo + _COUNT_BATCH] = self._capped_counts(
@@ -80,6 +83,8 @@ class FastChecker(LemmaChecker):
             return None
         if len(self.points) == 0:
             return 0
+        if len(self.points) * len(candidates) <= _SMALL_PAIRS:
+            return super().first_safe(candidates)
         lo, batch = 0, _FIRST_BATCH
         while lo < len(candidates):
             hits = np.flatnonzero(self._capped_counts(candidates[lo : lo + batch], 1) == 0)
