@@ -3,7 +3,7 @@ import pytest
 
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control.controller import Evader
-from evade3d.control.cost_search import CostSearch, conflict_times
+from evade3d.control.cost_search import CostSearch, conflict_times, representatives
 from evade3d.control.limits import VehicleLimits, limit_violations, speed_window, turn_limit
 from evade3d.control.safety import LemmaChecker
 from evade3d.control.situation import Situation
@@ -101,7 +101,7 @@ def test_no_safe_candidate_buys_the_most_time():
     )
     v = np.array([0.0, 6.0, 0.0])
     s = situation(v, pts, np.zeros(3))
-    d = CostSearch()(s)
+    d = CostSearch(max_representatives=10**6)(s)
     assert d.branch == "fallback" and d.collision_count > 0
     vel, _, _ = CostSearch().candidates(s)
     ttc, _, intr = conflict_times(Q, vel, pts, s.point_velocities, s.point_radii, s.horizon, 3.0)
@@ -118,7 +118,7 @@ def test_inside_a_sphere_it_recedes_rather_than_pushes_on_to_the_goal():
     wall = np.column_stack([np.full(yy.size, 8.0), 50.0 + yy.ravel(), 10.0 + zz.ravel()])
     v = np.array([6.0, 0.0, 0.0])
     s = situation(v, wall, np.zeros(3), goal=np.array([300.0, 50.0, 10.0]))
-    d = CostSearch()(s)
+    d = CostSearch(max_representatives=10**6)(s)
     assert d.branch == "fallback"
     # no candidate can turn away by more than α·dt: it takes the slowest approach
     vel, _, _ = CostSearch().candidates(s)
@@ -150,3 +150,16 @@ def test_evader_with_evade3d_method_keeps_limits_and_explains():
     grid = rec.details["grid"]
     assert len(grid["velocities"]) == len(grid["safe"]) == len(grid["cost"])
     assert rec.safe == (rec.collision_count == 0)
+
+
+def test_representatives_cover_every_point():
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-100, 100, size=(3000, 3))
+    vel = np.repeat(rng.normal(size=(3, 3)), 1000, axis=0)
+    radii = np.full(3000, 10.0)
+    c, v, r = representatives(pts, vel, radii, max_points=200)
+    assert len(c) <= 200
+    # every point's sphere lies inside some representative's sphere with its velocity
+    for i in range(0, 3000, 37):
+        same = np.all(np.isclose(v, vel[i], atol=0.051), axis=1)
+        assert np.any(np.linalg.norm(c[same] - pts[i], axis=1) + radii[i] <= r[same] + 1e-9)

@@ -42,6 +42,7 @@ from evade3d.geometry import FloatArray, rot_yaw_pitch
 _CHUNK_ELEMENTS = 2_000_000
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
 ESCAPE_STEPS = 3  # steps ahead in which an unsafe candidate's intrusion is weighed first
+REPRESENTATIVES = 256  # points standing in for the cloud in the cost terms
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,32 @@ def conflict_times(
         return ttc, margin, intrusion
     p = points - position
     pp = np.einsum("nk,nk->n", p, p)
+    p_vo = np.einsum("nk,nk->n", p, velocities)
+    vo_vo = np.einsum("nk,nk->n", velocities, velocities)
+    r2 = radii * radii
+    outside = pp > r2
+    step = max(1, _CHUNK_ELEMENTS // n)
+    for lo in range(0, m, step):
+        c = candidates[lo : lo + step]
+        # w = c − v_O per pair, through two matrix products instead of (b, n, 3) arrays
+        pw = c @ p.T - p_vo  # p·w
+        ww = np.einsum("bk,bk->b", c, c)[:, None] - 2.0 * (c @ velocities.T) + vo_vo  # w·w
+        ww = np.maximum(ww, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            free = np.where(ww > 0, pw / ww, 0.0)
+            tau = np.clip(free, 0.0, horizon)
+            d2 = np.maximum(pp - 2 * tau * pw + tau * tau * ww, 0.0)
+            disc = pw * pw - ww * (pp - r2)
+            enter = (pw - np.sqrt(np.maximum(disc, 0.0))) / ww
+            tau_s = np.clip(free, 0.0, escape_time)
+            d2_s = np.maximum(pp - 2 * tau_s * pw + tau_s * tau_s * ww, 0.0)
+        hits = outside & (disc >= 0) & (pw > 0) & (ww > 0) & (enter <= horizon)
+        ttc[lo : lo + step] = np.where(hits, enter, np.inf).min(axis=1)
+        margin[lo : lo + step] = (np.sqrt(d2) - radii).min(axis=1)
+        intrusion[lo : lo + step] = np.maximum(radii - np.sqrt(d2_s), 0.0).max(axis=1)
+    return ttc, margin, intrusion
+    p = points - position
+    pp = np.einsum("nk,nk->n", p, p)
     r2 = radii * radii
     step = max(1, _CHUNK_ELEMENTS // n)
     for lo in range(0, m, step):
@@ -102,11 +129,49 @@ def conflict_times(
     return ttc, margin, intrusion
 
 
+def representatives(
+    points: FloatArray,
+    velocities: FloatArray,
+    radii: FloatArray,
+    max_points: int = REPRESENTATIVES,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """At most ``max_points`` stand-ins for the cost terms: one per voxel and velocity
+    bin (0.1 m/s), at the centroid, moving at the mean velocity, its radius widened by
+    the farthest member. The voxel side starts at the smallest radius / 2 and doubles
+    until few enough remain. Safety is still decided on every point by the checker."""
+    n = len(points)
+    if n <= max_points:
+        return points, velocities, radii
+    side = float(radii.min()) / 2.0
+    vkey = np.round(velocities / 0.1).astype(np.int64)
+    while True:
+        key = np.column_stack([np.floor(points / side).astype(np.int64), vkey])
+        _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        if len(counts) <= max_points:
+            break
+        side *= 2.0
+    inverse = inverse.ravel()
+    k = len(counts)
+    centre = np.zeros((k, 3))
+    mean_v = np.zeros((k, 3))
+    np.add.at(centre, inverse, points)
+    np.add.at(mean_v, inverse, velocities)
+    centre /= counts[:, None]
+    mean_v /= counts[:, None]
+    spread = np.linalg.norm(points - centre[inverse], axis=1) + radii
+    radius = np.zeros(k)
+    np.maximum.at(radius, inverse, spread)
+    return centre, mean_v, radius
+
+
 class CostSearch:
     """The ``evade3d`` decision method (stateful: it remembers the side it passes on)."""
 
-    def __init__(self, weights: CostWeights | None = None) -> None:
+    def __init__(
+        self, weights: CostWeights | None = None, max_representatives: int = REPRESENTATIVES
+    ) -> None:
         self.weights = weights or CostWeights()
+        self.max_representatives = max_representatives
         self._side = 0  # +1 starboard, −1 port, 0 none
 
     def reset(self) -> None:
@@ -135,16 +200,16 @@ class CostSearch:
         vel, yaw_off, pitch_off = self.candidates(s)
         counts = s.checker.counts(vel)
         safe = counts == 0
-        ttc, margin, intrusion = conflict_times(
-            s.position,
-            vel,
-            s.points,
-            s.point_velocities,
-            s.point_radii,
-            s.horizon,
-            ESCAPE_STEPS * s.dt,
+        pts, pvel, prad = representatives(
+            s.points, s.point_velocities, s.point_radii, self.max_representatives
         )
-        terms = self._terms(s, vel, yaw_off, margin, ttc[0] <= s.horizon)
+        # with safe candidates only their margins matter: evaluate those alone
+        rows = np.flatnonzero(safe) if safe.any() else np.arange(len(vel))
+        ttc, margin, intrusion = (np.full(len(vel), np.nan) for _ in range(3))
+        ttc[rows], margin[rows], intrusion[rows] = conflict_times(
+            s.position, vel[rows], pts, pvel, prad, s.horizon, ESCAPE_STEPS * s.dt
+        )
+        terms = self._terms(s, vel, yaw_off, margin, bool(counts[0] > 0))
         w = self.weights
         cost = sum(getattr(w, k) * terms[k] for k in asdict(w))
         if safe.any():

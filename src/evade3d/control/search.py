@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evade3d.control.limits import TOLERANCE, SpeedWindow
-from evade3d.geometry import BODY_FORWARD, FloatArray, rot_pitch, rot_yaw, rot_yaw_pitch
+from evade3d.geometry import FloatArray, rot_yaw_pitch
 
 
 @dataclass(frozen=True)
@@ -78,9 +78,12 @@ def build_candidates(
 ) -> CandidateSet:
     """R(ψ, θ)·R(θ0)·R(ψ0)·(v0, 0, 0) for every (v0, θ0, ψ0) in loop order."""
     body = rot_yaw_pitch(psi, theta)
-    dirs = np.array(
-        [body @ rot_pitch(t0) @ rot_yaw(p0) @ BODY_FORWARD for t0 in pitches for p0 in yaws]
-    )
+    t0, p0 = np.asarray(pitches)[:, None], np.asarray(yaws)[None, :]
+    # R(θ0)·R(ψ0)·(1, 0, 0) = (cθ0·cψ0, sψ0, −sθ0·cψ0), for all pairs at once
+    local = np.stack(
+        np.broadcast_arrays(np.cos(t0) * np.cos(p0), np.sin(p0), -np.sin(t0) * np.cos(p0)), axis=-1
+    ).reshape(-1, 3)
+    dirs = local @ body.T
     n_dir = len(dirs)
     sp = np.repeat(speed_values, n_dir)
     cand = CandidateSet(
