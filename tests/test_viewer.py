@@ -3,6 +3,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +90,18 @@ def test_frames_show_the_state_at_each_step(run_dir):
     assert (arrow.x[1], arrow.y[1], arrow.z[1]) == pytest.approx((tip[1], tip[0], tip[2]))
     assert (cone.x[0], cone.y[0]) == pytest.approx((tip[1], tip[0]))
     assert "end" in fig.frames[-1].layout.title.text
+
+
+def test_a_run_that_sensed_nothing_has_frames_without_points(tmp_path):
+    ep = simulate(ScenarioConfig(name="open-water", max_time=20.0, obstacles=[]), seed=0)
+    write_episode(ep, tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        run = read_run(tmp_path)
+        fig = build_figure(run)
+    assert run.points.shape == (0, 3)
+    assert len(fig.frames) == ep.steps + 1
+    assert all(len(f.data[1].x) == 0 for f in fig.frames)  # no obstacle traces: points second
 
 
 def test_page_is_self_contained(page):

@@ -305,6 +305,7 @@ def build_figure(run: RunData, max_frames: int = MAX_FRAMES) -> go.Figure:
         fig.data[idx].update({k: v for k, v in trace.to_plotly_json().items() if k != "type"})
 
     span = hi - lo
+    label_every = math.ceil(len(steps) / 30)  # at most ~30 slider labels
     fig.update_layout(
         title_text=_title(run, steps[0]),
         scene=dict(
@@ -316,12 +317,12 @@ def build_figure(run: RunData, max_frames: int = MAX_FRAMES) -> go.Figure:
             camera=dict(eye=dict(x=-1.4, y=-1.4, z=0.9)),
         ),
         legend=dict(x=0.0, y=1.0, bgcolor="rgba(255,255,255,0.6)"),
-        margin=dict(l=10, r=10, t=60, b=10),
+        margin=dict(l=10, r=10, t=60, b=70),
         updatemenus=[
             dict(
                 type="buttons",
                 x=0.0,
-                y=0.0,
+                y=-0.05,
                 xanchor="left",
                 yanchor="top",
                 direction="left",
@@ -350,12 +351,12 @@ def build_figure(run: RunData, max_frames: int = MAX_FRAMES) -> go.Figure:
             dict(
                 active=0,
                 x=0.12,
-                y=0.0,
+                y=-0.05,
                 len=0.88,
-                currentvalue=dict(prefix="t = ", suffix=" s"),
+                currentvalue=dict(visible=False),  # the title shows t
                 steps=[
                     dict(
-                        label=f"{run.time[k]:g}",
+                        label=f"{run.time[k]:g}" if i % label_every == 0 else "",
                         method="animate",
                         args=[
                             [str(k)],
@@ -366,7 +367,7 @@ def build_figure(run: RunData, max_frames: int = MAX_FRAMES) -> go.Figure:
                             ),
                         ],
                     )  # fmt: skip
-                    for k in steps
+                    for i, k in enumerate(steps)
                 ],
             )
         ],

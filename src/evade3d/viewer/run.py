@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -104,7 +105,8 @@ def _read_points(path: Path) -> tuple[FloatArray, np.ndarray]:
         want = ["step", "x", "y", "z"]
         if header[:4] != want:
             raise RunDirError(f"{path}: header {header} does not start with {want}")
-        data = np.loadtxt(fh, delimiter=",", usecols=(0, 1, 2, 3), ndmin=2)
-    if not data.size:
+        rest = fh.read()
+    if not rest.strip():  # a run that sensed nothing
         return np.empty((0, 3)), np.empty(0, dtype=np.int64)
+    data = np.loadtxt(io.StringIO(rest), delimiter=",", usecols=(0, 1, 2, 3), ndmin=2)
     return data[:, 1:4].copy(), data[:, 0].astype(np.int64)
