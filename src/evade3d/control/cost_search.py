@@ -39,10 +39,10 @@ from evade3d.control.search import build_candidates, speeds, yaw_offsets
 from evade3d.control.situation import Decision, Situation
 from evade3d.geometry import FloatArray, rot_yaw_pitch
 
-_CHUNK_ELEMENTS = 2_000_000
+_CHUNK_ELEMENTS = 32_768  # candidate-point pairs per numpy batch: small enough for the cache
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
 ESCAPE_STEPS = 3  # steps ahead in which an unsafe candidate's intrusion is weighed first
-REPRESENTATIVES = 256  # points standing in for the cloud in the cost terms
+REPRESENTATIVES = 256  # points standing in for the cloud in the cost terms (x4 if none safe)
 
 
 @dataclass(frozen=True)
@@ -200,11 +200,15 @@ class CostSearch:
         vel, yaw_off, pitch_off = self.candidates(s)
         counts = s.checker.counts(vel)
         safe = counts == 0
-        pts, pvel, prad = representatives(
-            s.points, s.point_velocities, s.point_radii, self.max_representatives
-        )
-        # with safe candidates only their margins matter: evaluate those alone
+        # with safe candidates only their margins matter: evaluate those alone; without,
+        # the ranking decides where the vehicle goes, so use a four times finer cloud
         rows = np.flatnonzero(safe) if safe.any() else np.arange(len(vel))
+        pts, pvel, prad = representatives(
+            s.points,
+            s.point_velocities,
+            s.point_radii,
+            self.max_representatives * (1 if safe.any() else 4),
+        )
         ttc, margin, intrusion = (np.full(len(vel), np.nan) for _ in range(3))
         ttc[rows], margin[rows], intrusion[rows] = conflict_times(
             s.position, vel[rows], pts, pvel, prad, s.horizon, ESCAPE_STEPS * s.dt
