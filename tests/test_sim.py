@@ -36,8 +36,18 @@ def test_summary_matches_summary_json(tmp_path):
     files = write_episode(ep, tmp_path)
     on_disk = json.loads(files["summary"].read_text())
     assert on_disk == json.loads(json.dumps(ep.summary()))
-    for key in ("scenario", "seed", "reached_goal", "collided", "min_clearance",
-                "time_to_goal", "steps", "path_length", "limit_violations", "wall_time"):
+    for key in (
+        "scenario",
+        "seed",
+        "reached_goal",
+        "collided",
+        "min_clearance",
+        "time_to_goal",
+        "steps",
+        "path_length",
+        "limit_violations",
+        "wall_time",
+    ):
         assert key in on_disk
 
 
@@ -106,3 +116,22 @@ def test_paper_scenarios_never_violate_limits(paper_scenarios, n):
     ep = simulate(paper_scenarios[n], seed=0)
     assert ep.summary()["limit_violations"] == 0
     assert np.all(ep.speed <= paper_scenarios[n].vehicle.max_speed + 1e-9)
+
+
+def test_side_flips_count_sign_changes_of_the_yaw_offset_while_avoiding():
+    ep = simulate(small_scenario(), seed=0)
+    flips = ep.side_flips()
+    assert flips["avoiding_steps"] == int(
+        np.count_nonzero(~np.isin(ep.branch, ("goal", "max-turn")))
+    )
+    assert 0 <= flips["side_flips"] < max(flips["avoiding_steps"], 1)
+    # a hand-made zig-zag: alternate left and right turns while avoiding
+    import dataclasses
+
+    yaw = np.array([0.1, -0.1, 0.1, -0.1, 0.1])
+    zig = dataclasses.replace(
+        ep, yaw=yaw, branch=np.array(["algorithm-1"] * 5), time=np.arange(5.0)
+    )
+    start = zig.side_flips()
+    # offsets from the start heading (pi/2): -, -, +, -, +  ->  3 flips
+    assert start["avoiding_steps"] == 5 and start["side_flips"] == 3

@@ -77,7 +77,10 @@ class Episode:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary; what ``summary.json`` holds."""
-        branches = {b: int(np.count_nonzero(self.branch == b)) for b in BRANCHES}
+        branches = {
+            str(b): int(np.count_nonzero(self.branch == b))
+            for b in dict.fromkeys([*BRANCHES, *self.branch])
+        }
         return {
             "scenario": self.scenario.name,
             "seed": self.seed,
@@ -90,9 +93,26 @@ class Episode:
             "path_length": self.path_length,
             "limit_violations": int(self.limit_violation_count.sum()),
             "branches": branches,
+            **self.side_flips(),
             "wall_time": self.wall_time,
             **self.velocity_errors(),
         }
+
+    def side_flips(self, min_offset: float = 1e-3) -> dict[str, int | float]:
+        """Sign changes of the yaw offset (the command's yaw minus the previous one's, rad)
+        on consecutive avoiding steps (any branch but the goal commands of Sec. 6)."""
+        veh = self.scenario.vehicle
+        psi0, _ = start_heading(
+            np.array(veh.position), np.array(veh.velocity), np.array(self.scenario.goal.position)
+        )
+        yaw = np.concatenate([[psi0], self.yaw])
+        offset = np.angle(np.exp(1j * np.diff(yaw)))
+        sign = np.where(np.abs(offset) > min_offset, np.sign(offset), 0.0)
+        avoiding = ~np.isin(self.branch, ("goal", "max-turn"))
+        pairs = avoiding[1:] & avoiding[:-1] & (sign[1:] != 0) & (sign[:-1] != 0)
+        flips = int(np.count_nonzero(pairs & (sign[1:] != sign[:-1])))
+        n = int(avoiding.sum())
+        return {"avoiding_steps": n, "side_flips": flips, "side_flip_rate": flips / n if n else 0.0}
 
     def velocity_errors(self, settle: int = 3) -> dict[str, dict[str, float] | None]:
         """Perceived velocity against the truth, over the points whose estimate rested on
