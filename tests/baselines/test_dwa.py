@@ -10,7 +10,9 @@ GOAL = np.array([0.0, 500.0, 10.0])
 
 
 def _situation(points):
-    ev = Evader(controller=ControllerConfig(method="dwa"))
+    # perception "paper": the clearance arithmetic below is checked against the plain
+    # safety radius r; "tracked" (the default) widens the points of a new track to 2r
+    ev = Evader(controller=ControllerConfig(method="dwa", perception="paper"))
     seen = {}
 
     def spy(s):

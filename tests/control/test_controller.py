@@ -119,7 +119,8 @@ def test_state_above_max_speed_slows_at_max_rate_and_record_says_so():
 
 
 def test_obstacle_velocity_reported_from_icp():
-    ev = Evader()
+    # the paper's whole-cloud ICP (Section 4) on a random blob, not a surface
+    ev = Evader(controller=ControllerConfig(perception="paper"))
     rng = np.random.default_rng(2)
     blob = rng.uniform(-10, 10, size=(60, 3)) + [0.0, 150.0, 10.0]
     for k in range(4):

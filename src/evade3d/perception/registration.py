@@ -25,8 +25,19 @@ observe get no value at all (``kalman`` then leaves them at the prior).
     such a fit unbiased; its Jacobian has no column for motion along the surface (a
     plane's tangents, a cylinder's axis), so that motion is unobservable by
     construction. The primitive with the fewest parameters whose robust residual is
-    within ``FIT_SIGMAS`` of the noise is used; if none fits (a box seen at a corner),
-    ``point-to-plane``.
+    within ``FIT_SIGMAS`` of the noise is used. If none fits (a box seen at a corner,
+    the faces of a tunnel wall), up to ``MAX_PLANES`` moving planes are found one after
+    the other by RANSAC on (p, τ) (four points fix n, u, d of n·p − u·τ = d) and refined
+    like the single plane; each gives n_i·v = u_i with its variance, and the stacked
+    information Σ n_i n_iᵀ / σ_i² gives v along the span of the normals (two faces of a
+    box: the horizontal; the vertical stays unobserved until a top or bottom is seen).
+    The set is accepted by the same residual rule as one primitive (the distance of
+    every point to its nearest plane, ``_scale``: at least 90 % must fit).
+
+A fit needs ``POINTS_PER_PARAMETER`` residuals per parameter: with fewer a wrong shape
+fits within the noise (measured on moving-crossing-box: a box corner taken for a
+5-parameter cylinder from 8 points and for a 7-parameter sphere from 12, both with
+velocities 6 m/s off and standard deviations under 0.1 m/s).
 """
 
 from __future__ import annotations
@@ -49,6 +60,11 @@ FIT_SLACK = 0.05  # m added to that bound (beam-footprint effects, rounding)
 MAX_RADIUS = 60.0  # m, larger cylinders / spheres are left to the plane
 MIN_CLOUDS = 3  # pings a moving primitive is fitted to, at least
 GN_ITERATIONS = 10
+MAX_PLANES = 3  # faces of a box seen at once, at most
+RANSAC_SAMPLES = 64  # four-point hypotheses per plane
+MIN_PLANE_POINTS = 6
+POINTS_PER_PARAMETER = 2  # a fit needs at least this many residuals per parameter
+PARAMETERS = {"plane": 4, "cylinder": 5, "sphere": 7}  # (n, u, d); (c, v, R) in 2-D; in 3-D
 P90_TO_SIGMA = 1.645  # 90th percentile of |e| over σ, Gaussian
 
 
@@ -59,7 +75,7 @@ class VelocityFit:
     velocity : (3,) m/s — meaningful along ``directions`` only.
     directions : (3, r) unit observable directions, r = 0..3.
     variances : (r,) (m/s)² along each of them, σ² / λ from the Hessian.
-    model : "plane" / "cylinder" / "sphere" / "point-to-plane" / "point-to-point".
+    model : "plane" / "planes" / "cylinder" / "sphere" / "point-to-plane" / "point-to-point".
     scale : m, robust residual scale σ; points : residuals used.
     normals : (n, 3) unit surface normals at the newest cloud's points (for widening).
     """
@@ -101,9 +117,14 @@ def surface_normals(
 
 
 def fit_surface(
-    clouds: list[FloatArray], times: list[float], prior: FloatArray, noise: float
+    clouds: list[FloatArray],
+    times: list[float],
+    prior: FloatArray,
+    noise: float,
+    max_speed: float = 0.0,
 ) -> VelocityFit | None:
-    """Moving plane, vertical cylinder or sphere fitted to the clouds (see module doc)."""
+    """Moving plane(s), vertical cylinder or sphere fitted to the clouds (module doc);
+    ``max_speed`` [m/s] bounds the speed along a plane (its normal's error times it)."""
     if len(clouds) < MIN_CLOUDS:
         return None
     pts = np.vstack(clouds)
@@ -114,8 +135,15 @@ def fit_surface(
     p = pts - centre
     newest = p[len(pts) - len(clouds[-1]) :]
     bound = FIT_SIGMAS * noise + FIT_SLACK
-    for fit in (_cylinder, _sphere, _plane):
-        res = fit(p, tau, prior, noise, newest)
+    for fit in (_cylinder, _sphere, _plane, _planes):
+        if len(p) < POINTS_PER_PARAMETER * PARAMETERS.get(fit.__name__[1:], 8):
+            continue  # too few points: a wrong shape would fit within the noise
+        planar = fit in (_plane, _planes)
+        res = (
+            fit(p, tau, prior, noise, newest, max_speed)
+            if planar
+            else fit(p, tau, prior, noise, newest)
+        )
         if res is not None and res.scale <= bound:
             return res
     return None
@@ -219,11 +247,37 @@ def point_to_point(
 # --- moving primitives --------------------------------------------------------------
 
 
-def _plane(
-    p: FloatArray, tau: FloatArray, prior: FloatArray, noise: float, newest: FloatArray
-) -> VelocityFit | None:
-    """n·p − u·τ − d = 0: n the least-variance axis of p after regressing out [τ, 1]."""
-    if np.ptp(tau) <= 0.0 or len(p) < 6:
+@dataclass(frozen=True, eq=False)
+class _MovingPlane:
+    """n·p − u·τ = d, fitted with Huber weights: u = n·v with variance ``var_u``."""
+
+    n: FloatArray
+    u: float
+    d: float
+    scale: float
+    var_u: float
+
+    def distance(self, p: FloatArray, tau: FloatArray) -> FloatArray:
+        return np.abs(p @ self.n - self.u * tau - self.d)
+
+
+def _moving_plane(
+    p: FloatArray, tau: FloatArray, noise: float, speed: float
+) -> _MovingPlane | None:
+    """n the least-variance axis of p after regressing out [τ, 1]; None if not planar or
+    all points are of one time (u unobservable).
+
+    ``var_u`` is the marginal of the full 4 × 4 Hessian over (tilt of n along its two
+    tangents, u, d), Jacobian rows (t₁·p, t₂·p, −τ, −1): on a wall seen by one column of
+    beams per ping the tilt of n and u are nearly interchangeable (the beams slide along
+    the wall as the vehicle moves), and holding n fixed would report u about an order of
+    magnitude too precisely (measured: 0.016 m/s stated, 0.36 m/s off). The filter takes
+    n as exact, so the tilt's error δ (rad) times the speed along the tangents, at most
+    ``speed`` (the known maximum obstacle speed), is added to it: σ_u² + σ_δ²·speed²
+    (measured without it: a plane fitted to a column of beams on a moving cylinder, its
+    normal 0.01 rad off the horizontal, put 0.25 m/s of false vertical speed in the
+    filter once later fits fixed the horizontal velocity)."""
+    if np.ptp(tau) <= 0.0 or len(p) < MIN_PLANE_POINTS:
         return None
     T = np.column_stack([tau, np.ones_like(tau)])
     w = np.ones(len(p))
@@ -237,19 +291,112 @@ def _plane(
         w = _huber(np.abs(e), noise)
     if lam[0] > PLANAR_RATIO**2 * lam[1]:
         return None
-    u = float(coef[0] @ n)  # n·v
-    scale = _scale(np.abs(e), noise)
-    info_u = float(np.sum(w * tau**2) - np.sum(w * tau) ** 2 / np.sum(w))  # Σw(τ − τ̄)²
-    if info_u <= 0.0:
+    J = np.column_stack([p @ vec[:, 1], p @ vec[:, 2], -tau, -np.ones_like(tau)])
+    H = (J * w[:, None]).T @ J
+    if np.linalg.cond(H) > 1e10:
         return None
+    scale = _scale(np.abs(e), noise)
+    cov = scale**2 * np.linalg.inv(H)
+    var_u = float(cov[2, 2] + (cov[0, 0] + cov[1, 1]) * speed**2)
+    return _MovingPlane(n, float(coef[0] @ n), float(coef[1] @ n), scale, var_u)
+
+
+def _plane(
+    p: FloatArray,
+    tau: FloatArray,
+    prior: FloatArray,
+    noise: float,
+    newest: FloatArray,
+    speed: float = 0.0,
+) -> VelocityFit | None:
+    """n·p − u·τ − d = 0: n the least-variance axis of p after regressing out [τ, 1]."""
+    pl = _moving_plane(p, tau, noise, speed)
+    if pl is None:
+        return None
+    n = pl.n
     return VelocityFit(
-        velocity=prior + (u - float(prior @ n)) * n,
+        velocity=prior + (pl.u - float(prior @ n)) * n,
         directions=n[:, None],
-        variances=np.array([scale**2 / info_u]),
+        variances=np.array([pl.var_u]),
         model="plane",
-        scale=scale,
+        scale=pl.scale,
         points=len(p),
         normals=np.broadcast_to(n, newest.shape).copy(),
+    )
+
+
+def _ransac_plane(
+    p: FloatArray, tau: FloatArray, bound: float, rng: np.random.Generator
+) -> np.ndarray | None:
+    """Indices of the largest set of points within ``bound`` of one moving plane, from
+    ``RANSAC_SAMPLES`` four-point hypotheses (the null vector of [p, −τ, −1])."""
+    m = len(p)
+    if m < MIN_PLANE_POINTS:
+        return None
+    A = np.column_stack([p, -tau, -np.ones(m)])  # (m, 5): A·(n, u, d) = 0 on the plane
+    picks = np.array([rng.choice(m, 4, replace=False) for _ in range(RANSAC_SAMPLES)])
+    _, sv, vt = np.linalg.svd(A[picks])  # (S, 4, 5)
+    x = vt[:, -1, :]  # (S, 5)
+    norm = np.linalg.norm(x[:, :3], axis=1)
+    ok = (norm > 1e-6) & (sv[:, -1] > 1e-9 * sv[:, 0])  # rank 4: a unique plane
+    if not ok.any():
+        return None
+    x = x[ok] / norm[ok, None]
+    inliers = np.abs(A @ x.T) <= bound  # (m, S')
+    best = int(np.argmax(inliers.sum(axis=0)))
+    idx = np.flatnonzero(inliers[:, best])
+    return idx if len(idx) >= MIN_PLANE_POINTS else None
+
+
+def _planes(
+    p: FloatArray,
+    tau: FloatArray,
+    prior: FloatArray,
+    noise: float,
+    newest: FloatArray,
+    speed: float = 0.0,
+) -> VelocityFit | None:
+    """Up to ``MAX_PLANES`` moving planes (module docstring), their constraints stacked."""
+    bound = FIT_SIGMAS * noise + FIT_SLACK
+    rng = np.random.default_rng(0)  # fixed: the same clouds give the same fit
+    left = np.arange(len(p))
+    planes: list[_MovingPlane] = []
+    while len(planes) < MAX_PLANES and len(left) >= MIN_PLANE_POINTS:
+        idx = _ransac_plane(p[left], tau[left], bound, rng)
+        if idx is None:
+            break
+        pl = _moving_plane(p[left[idx]], tau[left[idx]], noise, speed)
+        if pl is None:
+            break
+        near = pl.distance(p[left], tau[left]) <= bound  # refit on the refined inliers
+        pl = _moving_plane(p[left[near]], tau[left[near]], noise, speed) or pl
+        near = pl.distance(p[left], tau[left]) <= bound
+        planes.append(pl)
+        left = left[~near]
+    if len(planes) < 2:  # one plane is ``_plane``'s, already tried
+        return None
+    if len(p) < POINTS_PER_PARAMETER * PARAMETERS["plane"] * len(planes):
+        return None
+    dist = np.column_stack([pl.distance(p, tau) for pl in planes])
+    scale = _scale(dist.min(axis=1), noise)
+    normals = np.array([pl.n for pl in planes])  # (k, 3)
+    weight = np.array([1.0 / pl.var_u for pl in planes])
+    info = (normals * weight[:, None]).T @ normals
+    b = (normals * (weight * np.array([pl.u for pl in planes]))[:, None]).sum(axis=0)
+    lam, vec = _observable(info)
+    if not len(lam):
+        return None
+    velocity = prior + vec @ ((vec.T @ (b - info @ prior)) / lam)
+    t0 = len(p) - len(newest)
+    which = np.argmin(dist[t0:], axis=1)
+    return VelocityFit(
+        velocity=velocity,
+        directions=vec,
+        variances=1.0 / lam,
+        model="planes",
+        scale=scale,
+        points=len(p),
+        normals=normals[which],
     )
 
 

@@ -7,7 +7,13 @@ non-collision check uses:
 * every point of the ping, with the velocity of its track;
 * short-term memory: points of the last ``track_memory_time`` seconds that are now
   outside the sonar's field of view (``Sonar.in_field_of_view``), moved with their
-  track's velocity to the ping time;
+  track's velocity to the ping time. Fail safe: their radius also grows by
+  min(2·σ_max, ``max_obstacle_speed``) × age, σ_max the track's largest velocity
+  standard deviation (any direction: out of view, motion along a surface moves the
+  obstacle too). A track with no velocity estimate yet has v = 0 and σ = prior: its
+  points stay where they were seen, grown by ``max_obstacle_speed`` × age (how far the
+  obstacle can have gone since), never moved with a made-up velocity. Measured before
+  this rule: remembered points of a sphere seen by one or two beams 36 m off it;
 * radius r + min(2·σ_n·``track_widen_time``, r), σ_n the track's velocity standard
   deviation along the point's surface normal. That is the stated assumption for low
   confidence: a newly born track (velocity prior σ = max_obstacle_speed / 2 along every
@@ -20,6 +26,7 @@ memory) is the paper's sonar unless ``use_sonar`` gives another (the simulator d
 
 from __future__ import annotations
 
+import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -95,13 +102,14 @@ class TrackedPerception:
             vel[sel] = tr.velocity
             sigma[sel] = tr.kf.std_along(tr.clouds[-1].surface_normals())
             updates[sel] = tr.updates
-        mem_pts, mem_vel, mem_sigma = self._memory(time, position, psi, theta, ids)
+        mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta, ids)
         all_pts = np.vstack([points, mem_pts])
         all_vel = np.vstack([vel, mem_vel])
         all_sigma = np.concatenate([sigma, mem_sigma])
         widen = np.minimum(
             WIDEN_SIGMAS * all_sigma * self.config.track_widen_time, self.safety_radius
         )
+        widen[n:] += mem_reach
         low = int(np.count_nonzero(widen > LOW_CONFIDENCE_WIDENING))
         summary = vel[np.argmin(np.linalg.norm(points - position, axis=1))] if n else np.zeros(3)
         status = f"tracked: {len(tracks)} tracks, {len(mem_pts)} remembered, {low} widened"
@@ -112,7 +120,10 @@ class TrackedPerception:
             "max_widening": float(widen.max()) if len(widen) else 0.0,
             "assumption": (
                 "points of low-confidence tracks: radius r + min(2σ_n·"
-                f"{self.config.track_widen_time:g} s, r); velocity = track estimate"
+                f"{self.config.track_widen_time:g} s, r); velocity = track estimate; "
+                "remembered points: radius + min(2σ_max, "
+                f"{self.config.max_obstacle_speed:g} m/s) × age; a track without estimate "
+                "is not moved"
             ),
             "point_velocities": vel,  # (n, 3) per input point, for evaluation
             "point_track_updates": updates,  # (n,) registrations fused by its track
@@ -133,10 +144,11 @@ class TrackedPerception:
 
     def _memory(
         self, time: float, position: FloatArray, psi: float, theta: float, ids: np.ndarray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Points of past pings now out of the field of view, moved to ``time``."""
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Points of past pings now out of the field of view, moved to ``time``; with
+        their velocity, σ_n and the reach [m] added to the radius (module docstring)."""
         horizon = self.config.track_memory_time
-        pts, vel, sig = [], [], []
+        pts, vel, sig, reach = [], [], [], []
         for tr in self.tracker.tracks:
             for cloud in tr.clouds:
                 if cloud.time >= time or time - cloud.time > horizon:
@@ -147,8 +159,12 @@ class TrackedPerception:
                     pts.append(world[out])
                     vel.append(np.broadcast_to(tr.velocity, (int(out.sum()), 3)))
                     sig.append(tr.kf.std_along(cloud.surface_normals()[out]))
+                    sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1]))
+                    speed = min(WIDEN_SIGMAS * sigma, self.config.max_obstacle_speed)
+                    reach.append(np.full(int(out.sum()), speed * (time - cloud.time)))
         if not pts:
-            return np.empty((0, 3)), np.empty((0, 3)), np.empty(0)
+            return np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0)
         p, v, s = np.vstack(pts[::-1]), np.vstack(vel[::-1]), np.concatenate(sig[::-1])
+        a = np.concatenate(reach[::-1])
         _, keep = np.unique(np.floor(p / MEMORY_VOXEL), axis=0, return_index=True)
-        return p[keep], v[keep], s[keep]
+        return p[keep], v[keep], s[keep], a[keep]

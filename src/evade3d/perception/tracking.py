@@ -14,7 +14,9 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    track left over that falls within the gate of a matched cluster is a duplicate and
    is dropped (merge); every other cluster is born as a new track;
 4. estimate each matched track's velocity (``registration``: ``surface``,
-   ``point-to-plane`` or ``point-to-point``) and fuse it in its filter;
+   ``point-to-plane`` or ``point-to-point``) and fuse it in its filter, unless its
+   speed along an observed direction exceeds the known maximum obstacle speed by more
+   than three of its standard deviations (then the fit is wrong);
 5. tracks not seen for ``memory_time`` die.
 """
 
@@ -215,9 +217,13 @@ class Tracker:
         fit = self._estimate(tr, history, time, pts, ranges)
         if fit is None or fit.scale > FIT_SIGMAS * cfg.noise + FIT_SLACK:
             return  # no estimate, or one whose residuals say it does not explain the cloud
+        along = np.abs(fit.directions.T @ fit.velocity) - GATE_SIGMAS * np.sqrt(fit.variances)
+        if np.any(along > cfg.max_speed):
+            return  # faster than any obstacle can move: the fit, not the obstacle, is wrong
         tr.last_fit = fit
         tr.clouds[-1].normals = fit.normals
-        inflation = len(history) + 1 if fit.model in ("plane", "cylinder", "sphere") else 1
+        primitive = fit.model in ("plane", "planes", "cylinder", "sphere")
+        inflation = len(history) + 1 if primitive else 1
         tr.kf.update(fit.velocity, fit.directions, fit.variances * inflation)
 
     def _estimate(
@@ -243,6 +249,7 @@ class Tracker:
                 [c.time for c in history] + [time],
                 v,
                 cfg.noise,
+                cfg.max_speed,
             )
             return fit
         if not history:
