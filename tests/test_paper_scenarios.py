@@ -29,9 +29,14 @@ EXPECTED_FAILURES = {
 
 
 def faithful(sc):
-    """The scenario with the paper's Section 4 perception (the default is "tracked")."""
+    """The scenario with the paper's method and perception (the defaults are "evade3d" and
+    "tracked")."""
     return sc.model_copy(
-        update={"controller": sc.controller.model_copy(update={"perception": "paper"})}
+        update={
+            "controller": sc.controller.model_copy(
+                update={"perception": "paper", "method": "paper"}
+            )
+        }
     )
 
 

@@ -165,7 +165,7 @@ def test_paper_2_document_loads_as_written(tmp_path: Path) -> None:
     # keys the document leaves out get their defaults
     assert cfg.controller.icp_max_iterations == 30
     assert cfg.controller.icp_tolerance == 1e-4
-    assert cfg.controller.method == "paper"
+    assert cfg.controller.method == "evade3d"
 
     cylinder, box, sphere = cfg.obstacles
     assert isinstance(cylinder, CylinderConfig)

@@ -60,7 +60,7 @@ def test_trajectory_file_round_trips(tmp_path):
 
 
 def test_free_water_goes_straight_to_goal():
-    sc = small_scenario(obstacles=[])
+    sc = small_scenario(obstacles=[], controller={"method": "paper"})
     ep = simulate(sc, seed=0)
     assert ep.reached_goal and not ep.collided
     assert set(ep.branch) <= {"goal", "max-turn"}

@@ -81,7 +81,7 @@ class SonarConfig(Model):
 class ControllerConfig(Model):
     """Sections 4–6. ``icp_*`` beyond the paper's Th_ICP and k_d are choices of this project."""
 
-    method: Literal["paper", "evade3d", "none", "apf", "vo", "dwa"] = "paper"  # METHODS
+    method: Literal["paper", "evade3d", "none", "apf", "vo", "dwa"] = "evade3d"  # METHODS
     perception: Literal["paper", "tracked"] = "tracked"  # obstacle motion (perception/)
     implementation: Literal["reference", "fast"] = "fast"  # Lemma 1 checker (safety.py, fast.py)
     horizon_steps: PositiveInt = 80  # k_p

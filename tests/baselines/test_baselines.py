@@ -29,7 +29,7 @@ def test_every_baseline_is_registered_and_selectable():
     for name in BASELINES:
         assert METHODS[name] is BASELINES[name]
         assert ControllerConfig(method=name).method == name
-    assert ControllerConfig().method == "paper"
+    assert ControllerConfig().method == "evade3d"
 
 
 @pytest.mark.parametrize("method", sorted(BASELINES))

@@ -4,13 +4,16 @@ import pytest
 from evade3d import ControllerConfig, Evader, InputError, VehicleConfig
 from evade3d.control.limits import VehicleLimits, limit_violations
 
+# These tests pin the paper's method and perception (Secs. 4-6 as written); the default
+# method is tested in test_cost_search.py and tests/properties/.
+PAPER = ControllerConfig(method="paper", perception="paper")
 GOAL = np.array([0.0, 500.0, 10.0])
 Q = np.array([0.0, 50.0, 10.0])
 V = np.array([0.0, 6.0, 0.0])
 
 
 def test_goal_branch_in_free_water():
-    cmd, rec = Evader().step(0.0, Q, V, np.empty((0, 3)), GOAL)
+    cmd, rec = Evader(controller=PAPER).step(0.0, Q, V, np.empty((0, 3)), GOAL)
     assert rec.branch == "goal" and rec.safe
     np.testing.assert_allclose(cmd, [0.0, 8.0, 0.0])
     assert rec.candidates_checked == 1
@@ -19,7 +22,7 @@ def test_goal_branch_in_free_water():
 def test_obstacle_ahead_turns_right_first():
     # a small cluster dead ahead: Algorithm 1 finds a yaw-only detour, to the right
     pts = np.array([[0.0, 120.0, 10.0], [1.0, 120.0, 10.0], [-1.0, 120.0, 10.0]])
-    cmd, rec = Evader().step(0.0, Q, V, pts, GOAL)
+    cmd, rec = Evader(controller=PAPER).step(0.0, Q, V, pts, GOAL)
     assert rec.branch == "algorithm-1" and rec.safe
     assert cmd[0] < 0  # heading east, a right turn points south (x < 0)
     assert cmd[2] == pytest.approx(0.0, abs=1e-12)  # no pitch change
@@ -32,17 +35,18 @@ def test_wide_wall_needs_pitch_algorithm2():
     for ang in np.linspace(-1.3, 1.3, 80):  # points on a horizontal ring ahead, 30 m
         ring.append([30 * np.sin(-ang), 50 + 30 * np.cos(ang), 10.0])
     pts = np.array(ring)
-    ev = Evader(controller=ControllerConfig(horizon_steps=80))
+    ev = Evader(controller=PAPER)
     cmd, rec = ev.step(0.0, Q, V, pts, GOAL)
     assert rec.branch == "algorithm-2" and rec.safe
     assert cmd[2] != pytest.approx(0.0)
 
 
 def test_designated_depth_orders_the_pitch():
-    ring = np.array([[30 * np.sin(-a), 50 + 30 * np.cos(a), 10.0]
-                     for a in np.linspace(-1.3, 1.3, 80)])
-    deeper = Evader(designated_depth=100.0).step(0.0, Q, V, ring, GOAL)[0]
-    shallower = Evader(designated_depth=0.0).step(0.0, Q, V, ring, GOAL)[0]
+    ring = np.array(
+        [[30 * np.sin(-a), 50 + 30 * np.cos(a), 10.0] for a in np.linspace(-1.3, 1.3, 80)]
+    )
+    deeper = Evader(controller=PAPER, designated_depth=100.0).step(0.0, Q, V, ring, GOAL)[0]
+    shallower = Evader(controller=PAPER, designated_depth=0.0).step(0.0, Q, V, ring, GOAL)[0]
     assert deeper[2] > 0 > shallower[2]
 
 
@@ -51,7 +55,7 @@ def test_no_safe_command_falls_back_and_says_so():
     rng = np.random.default_rng(0)
     d = rng.normal(size=(200, 3))
     pts = Q + 5.0 * d / np.linalg.norm(d, axis=1, keepdims=True)
-    cmd, rec = Evader().step(0.0, Q, V, pts, GOAL)
+    cmd, rec = Evader(controller=PAPER).step(0.0, Q, V, pts, GOAL)
     assert rec.branch == "fallback"
     assert not rec.safe and rec.collision_count > 0
     assert limit_violations(V, cmd, VehicleLimits.from_config(VehicleConfig()), 1.0) == ()
@@ -62,7 +66,7 @@ def test_commands_always_within_limits_on_random_problems():
     veh = VehicleConfig()
     lim = VehicleLimits.from_config(veh)
     for _ in range(40):
-        ev = Evader(veh, ControllerConfig(grid=4))
+        ev = Evader(veh, PAPER.model_copy(update={"grid": 4}))
         speed = rng.uniform(veh.min_speed, veh.max_speed)
         d = rng.normal(size=3)
         v = speed * d / np.linalg.norm(d)
@@ -73,7 +77,7 @@ def test_commands_always_within_limits_on_random_problems():
 
 def test_nan_rows_dropped_and_counted():
     pts = np.array([[0.0, 120.0, 10.0], [np.nan, 1.0, 2.0], [np.inf, 0, 0]])
-    _, rec = Evader().step(0.0, Q, V, pts, GOAL)
+    _, rec = Evader(controller=PAPER).step(0.0, Q, V, pts, GOAL)
     assert rec.points_dropped == 2 and rec.points_used == 1
 
 
@@ -83,11 +87,11 @@ def test_nan_rows_dropped_and_counted():
 )
 def test_bad_point_clouds_raise(points):
     with pytest.raises(InputError, match="points"):
-        Evader().step(0.0, Q, V, points, GOAL)
+        Evader(controller=PAPER).step(0.0, Q, V, points, GOAL)
 
 
 def test_time_must_increase():
-    ev = Evader()
+    ev = Evader(controller=PAPER)
     ev.step(1.0, Q, V, np.empty((0, 3)), GOAL)
     with pytest.raises(InputError, match="time must increase"):
         ev.step(1.0, Q, V, np.empty((0, 3)), GOAL)
@@ -100,20 +104,22 @@ def test_non_finite_state_raises(name):
     args = {"position": Q, "velocity": V, "goal": GOAL}
     args[name] = np.array([np.nan, 0.0, 0.0])
     with pytest.raises(InputError, match=name):
-        Evader().step(0.0, args["position"], args["velocity"], np.empty((0, 3)), args["goal"])
+        Evader(controller=PAPER).step(
+            0.0, args["position"], args["velocity"], np.empty((0, 3)), args["goal"]
+        )
 
 
 def test_zero_velocity_uses_goal_direction_and_says_so():
-    cmd, rec = Evader().step(0.0, Q, np.zeros(3), np.empty((0, 3)), GOAL)
+    cmd, rec = Evader(controller=PAPER).step(0.0, Q, np.zeros(3), np.empty((0, 3)), GOAL)
     assert cmd[1] > 0
     pts = np.array([[0.0, 60.0, 10.0]])
-    cmd, rec = Evader().step(0.0, Q, np.zeros(3), pts, GOAL)
+    cmd, rec = Evader(controller=PAPER).step(0.0, Q, np.zeros(3), pts, GOAL)
     assert any("zero velocity" in n for n in rec.notes)
 
 
 def test_state_above_max_speed_slows_at_max_rate_and_record_says_so():
     v = np.array([0.0, 20.0, 0.0])
-    cmd, rec = Evader().step(0.0, Q, v, np.empty((0, 3)), GOAL)
+    cmd, rec = Evader(controller=PAPER).step(0.0, Q, v, np.empty((0, 3)), GOAL)
     assert rec.state_outside_limits
     assert np.linalg.norm(cmd) == pytest.approx(18.0)
 

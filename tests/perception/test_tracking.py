@@ -177,7 +177,12 @@ def test_velocity_error_targets_on_scenarios(name):
 
     sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
     sc = sc.model_copy(
-        update={"controller": sc.controller.model_copy(update={"perception": "tracked"})}
+        # perception is measured along the paper method's trajectories (fixed reference)
+        update={
+            "controller": sc.controller.model_copy(
+                update={"perception": "tracked", "method": "paper"}
+            )
+        }
     )
     errs, statics = [], []
     for seed in range(3):

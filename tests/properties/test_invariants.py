@@ -19,6 +19,7 @@ from evade3d.geometry import yaw_pitch
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 IMPLEMENTATIONS = sorted(ctl.CHECKERS)
+LEMMA1_METHODS = ("paper", "evade3d")  # the methods whose safety test is Lemma 1
 
 
 def random_limits(rng: np.random.Generator) -> VehicleConfig:
@@ -98,11 +99,13 @@ def test_lemma1_a_command_marked_safe_keeps_every_point_beyond_r(seed):
     # start outside every sphere (the premise of Lemma 1)
     pts = pts[np.linalg.norm(pts - q, axis=1) > veh.safety_radius]
     for impl in IMPLEMENTATIONS:
-        s = situation(np.random.default_rng(seed), veh, cfg, q, v, pts, goal, impl)
-        decision = ctl.METHODS[cfg.method](s)
-        if decision.collision_count == 0 and len(pts):
-            d = oracle_min_distance(q, decision.command, pts, s.point_velocities, s.horizon)
-            assert d.min() > veh.safety_radius - 1e-9, (impl, decision.branch)
+        for name in LEMMA1_METHODS:
+            s = situation(np.random.default_rng(seed), veh, cfg, q, v, pts, goal, impl)
+            method = ctl.METHODS[name]
+            decision = (method() if isinstance(method, type) else method)(s)
+            if decision.collision_count == 0 and len(pts):
+                d = oracle_min_distance(q, decision.command, pts, s.point_velocities, s.horizon)
+                assert d.min() > veh.safety_radius - 1e-9, (impl, name, decision.branch)
 
 
 @given(seed=seeds, absurd=st.booleans())

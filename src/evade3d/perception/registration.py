@@ -60,6 +60,7 @@ FIT_SLACK = 0.05  # m added to that bound (beam-footprint effects, rounding)
 MAX_RADIUS = 60.0  # m, larger cylinders / spheres are left to the plane
 MIN_CLOUDS = 3  # pings a moving primitive is fitted to, at least
 GN_ITERATIONS = 10
+WEIGHT_TOLERANCE = 1e-9  # IRLS stops when no Huber weight changes by more
 MAX_PLANES = 3  # faces of a box seen at once, at most
 RANSAC_SAMPLES = 64  # four-point hypotheses per plane
 MIN_PLANE_POINTS = 6
@@ -279,26 +280,36 @@ def _moving_plane(
     filter once later fits fixed the horizontal velocity)."""
     if np.ptp(tau) <= 0.0 or len(p) < MIN_PLANE_POINTS:
         return None
-    T = np.column_stack([tau, np.ones_like(tau)])
     w = np.ones(len(p))
     for _ in range(GN_ITERATIONS):
-        sw = np.sqrt(w)[:, None]
-        coef, *_ = np.linalg.lstsq(T * sw, p * sw, rcond=None)  # (2, 3): p ≈ τ·a + b
-        resid = p - T @ coef
+        a, b = _weighted_line(p, tau, w)  # p ≈ τ·a + b
+        resid = p - tau[:, None] * a - b
         lam, vec = np.linalg.eigh((resid * w[:, None]).T @ resid)
         n = vec[:, 0]
         e = resid @ n
-        w = _huber(np.abs(e), noise)
+        w, previous = _huber(np.abs(e), noise), w
+        if np.max(np.abs(w - previous)) < WEIGHT_TOLERANCE:
+            break  # the next iteration would repeat this one
     if lam[0] > PLANAR_RATIO**2 * lam[1]:
         return None
     J = np.column_stack([p @ vec[:, 1], p @ vec[:, 2], -tau, -np.ones_like(tau)])
     H = (J * w[:, None]).T @ J
-    if np.linalg.cond(H) > 1e10:
+    if _condition(H) > 1e10:
         return None
     scale = _scale(np.abs(e), noise)
     cov = scale**2 * np.linalg.inv(H)
     var_u = float(cov[2, 2] + (cov[0, 0] + cov[1, 1]) * speed**2)
-    return _MovingPlane(n, float(coef[0] @ n), float(coef[1] @ n), scale, var_u)
+    return _MovingPlane(n, float(a @ n), float(b @ n), scale, var_u)
+
+
+def _weighted_line(p: FloatArray, tau: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Weighted least squares p ≈ τ·a + b (closed form of the 2-parameter regression)."""
+    sw = w.sum()
+    t_bar = (w @ tau) / sw
+    p_bar = (w @ p) / sw
+    dt = tau - t_bar
+    a = ((w * dt) @ (p - p_bar)) / max(float((w * dt) @ dt), 1e-300)
+    return a, p_bar - a * t_bar
 
 
 def _plane(
@@ -485,7 +496,7 @@ def _gauss_newton(residual, x: FloatArray, noise: float):
         w = _huber(np.abs(e), noise)
         H = (J * w[:, None]).T @ J
         g = (J * (w * e)[:, None]).sum(axis=0)
-        if np.linalg.cond(H) > 1e10:
+        if _condition(H) > 1e10:
             return None
         step = np.linalg.solve(H, g)
         x = x - step
@@ -494,7 +505,7 @@ def _gauss_newton(residual, x: FloatArray, noise: float):
     e, J = residual(x)
     w = _huber(np.abs(e), noise)
     H = (J * w[:, None]).T @ J
-    if np.linalg.cond(H) > 1e10:
+    if _condition(H) > 1e10:
         return None
     scale = _scale(np.abs(e), noise)
     return x, scale**2 * np.linalg.inv(H), scale
@@ -536,8 +547,24 @@ def _plane_step(moved, target, normals, tree, max_distance, noise):
     return step, info, _scale(np.abs(e), noise), idx, w
 
 
+def _condition(H: FloatArray) -> float:
+    """2-norm condition number of a symmetric matrix (``np.linalg.cond`` without an SVD)."""
+    lam = np.abs(np.linalg.eigvalsh(H))
+    return float(lam.max() / lam.min()) if lam.min() > 0.0 else math.inf
+
+
+def _median(e: FloatArray) -> float:
+    """``np.median`` of a 1-D array, by partition (a tenth of its overhead on small ones)."""
+    m = len(e)
+    h = m // 2
+    if m % 2:
+        return float(np.partition(e, h)[h])
+    part = np.partition(e, (h - 1, h))
+    return 0.5 * float(part[h - 1] + part[h])
+
+
 def _huber(e: FloatArray, noise: float) -> FloatArray:
-    delta = HUBER_K * max(MAD_TO_SIGMA * float(np.median(e)), noise)
+    delta = HUBER_K * max(MAD_TO_SIGMA * _median(e), noise)
     return delta / np.maximum(e, delta)
 
 
@@ -547,7 +574,7 @@ def _scale(e: FloatArray, noise: float) -> float:
     accepted when a large minority of points (a second face of a box) does not fit it."""
     if not len(e):
         return math.inf
-    s = max(MAD_TO_SIGMA * float(np.median(e)), float(np.quantile(e, 0.9)) / P90_TO_SIGMA)
+    s = max(MAD_TO_SIGMA * _median(e), float(np.quantile(e, 0.9)) / P90_TO_SIGMA)
     return max(s, noise)
 
 

@@ -15,6 +15,19 @@ apart only when the gap between them exceeds d_ij: with the paper's 18° beams t
 0.47 m per metre of range (47 m at 100 m).
 
 Clusters are the connected components of that graph (``scipy.sparse.csgraph``).
+
+Dense clouds. A radius graph holds every pair within d: on a dense sonar (128 × 128 or
+more beams) clustered with a coarse Δα (the paper's 18° when the sonar is not known) that
+is billions of pairs (measured: 23 GB and killed at 60,000 points). Above
+``EXACT_MAX_POINTS`` points the graph is built instead on voxel representatives (the
+first point of each voxel, voxel ``VOXEL_START`` m, doubled until at most
+``MAX_REPRESENTATIVES`` remain), each joined to at most ``GRAPH_NEIGHBOURS`` nearest
+others within d_ij + the voxel diagonal; every point takes its voxel's label. Memory is
+O(n + k·m). Points of one voxel of the first size are at most 0.87 m apart, within the
+floor, so they would be joined anyway; a gap narrower than d but wider than the
+distance to a representative's ``GRAPH_NEIGHBOURS``-th neighbour can split a surface in
+two (the tracker merges fragments back), never join two obstacles the rule keeps apart
+by more than the voxel diagonal.
 """
 
 from __future__ import annotations
@@ -29,6 +42,22 @@ from evade3d.perception._validate import FloatArray
 
 CLUSTER_FACTOR = 1.5  # beam spacings: 1 / cos(48°)
 CLUSTER_FLOOR = 1.0  # m
+EXACT_MAX_POINTS = 2_048  # above: voxel representatives and a k-NN graph (module doc)
+MAX_REPRESENTATIVES = 4_096
+VOXEL_START = CLUSTER_FLOOR / 2.0  # m
+GRAPH_NEIGHBOURS = 16
+
+
+def voxel_representatives(
+    points: FloatArray, voxel: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """First point of each voxel of edge ``voxel`` [m]: (m,) indices into ``points`` and
+    (n,) the voxel (0..m−1) of every point."""
+    cell = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+    span = cell.max(axis=0) + 1
+    key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    return first.astype(np.int64), inverse.reshape(-1).astype(np.int64)
 
 
 def cluster_distance(ranges: FloatArray, ray_spacing: float) -> FloatArray:
@@ -61,6 +90,8 @@ def euclidean_clusters(
     if n == 0:
         return np.empty(0, dtype=np.int64), 0
     ranges = np.linalg.norm(points - sensor, axis=1)
+    if n > EXACT_MAX_POINTS:
+        return _dense_clusters(points, ranges, ray_spacing)
     pairs = cKDTree(points).query_pairs(
         float(cluster_distance(ranges.max(), ray_spacing)), output_type="ndarray"
     )
@@ -68,7 +99,41 @@ def euclidean_clusters(
     limit = cluster_distance((ranges[i] + ranges[j]) / 2.0, ray_spacing)
     keep = np.linalg.norm(points[i] - points[j], axis=1) <= limit
     graph = coo_matrix((np.ones(int(keep.sum())), (i[keep], j[keep])), shape=(n, n))
+    return _components(graph)
+
+
+def _components(graph: coo_matrix) -> tuple[NDArray[np.int64], int]:
     k, raw = connected_components(graph, directed=False)
     _, first = np.unique(raw, return_index=True)
     order = np.argsort(np.argsort(first))  # component -> rank of its first point
     return order[raw].astype(np.int64), int(k)
+
+
+def _dense_clusters(
+    points: FloatArray, ranges: FloatArray, ray_spacing: float
+) -> tuple[NDArray[np.int64], int]:
+    """Labels from a k-NN graph on voxel representatives (module docstring)."""
+    voxel = VOXEL_START
+    while True:
+        reps, inverse = voxel_representatives(points, voxel)
+        if len(reps) <= MAX_REPRESENTATIVES:
+            break
+        voxel *= 2.0
+    m = len(reps)
+    p, rho = points[reps], ranges[reps]
+    slack = voxel * np.sqrt(3.0)
+    k = min(GRAPH_NEIGHBOURS + 1, m)
+    d, j = cKDTree(p).query(
+        p, k=k, distance_upper_bound=float(cluster_distance(rho.max(), ray_spacing)) + slack
+    )
+    d, j = d.reshape(m, k), j.reshape(m, k)
+    i = np.repeat(np.arange(m), k).reshape(m, k)
+    ok = np.isfinite(d) & (j != i)
+    i, j, d = i[ok], j[ok], d[ok]
+    keep = d <= cluster_distance((rho[i] + rho[j]) / 2.0, ray_spacing) + slack
+    graph = coo_matrix((np.ones(int(keep.sum())), (i[keep], j[keep])), shape=(m, m))
+    rep_labels, count = _components(graph)
+    first = np.full(count, len(points))  # each label's first point: its earliest voxel's
+    np.minimum.at(first, rep_labels, reps)
+    order = np.argsort(np.argsort(first))
+    return order[rep_labels][inverse].astype(np.int64), count

@@ -30,12 +30,13 @@ import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from evade3d.config import ControllerConfig, SonarConfig
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
 from evade3d.perception.segmentation import euclidean_clusters
-from evade3d.perception.tracking import Tracker, TrackerConfig
+from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig
 from evade3d.sonar import Sonar
 
 WIDEN_SIGMAS = 2.0
@@ -55,6 +56,17 @@ def ray_spacing(config: SonarConfig) -> float:
     return max(
         config.horizontal_fov / config.horizontal_rays, config.vertical_fov / config.vertical_rays
     )
+
+
+def _normals_at(cloud: Cloud, points: FloatArray) -> FloatArray:
+    """(n, 3) normals at this ping's points of a track; its stored ``cloud`` may hold only
+    a subset of them (``tracking.MAX_TRACK_POINTS``): then each takes its nearest's."""
+    if len(cloud.points) == len(points):
+        return cloud.surface_normals()
+    if cloud.normals is None:
+        view = points - cloud.sensor
+        return view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+    return cloud.normals[cKDTree(cloud.points).query(points)[1]]
 
 
 class TrackedPerception:
@@ -100,7 +112,7 @@ class TrackedPerception:
             tr = tracks[int(tid)]
             sel = ids == tid
             vel[sel] = tr.velocity
-            sigma[sel] = tr.kf.std_along(tr.clouds[-1].surface_normals())
+            sigma[sel] = tr.kf.std_along(_normals_at(tr.clouds[-1], points[sel]))
             updates[sel] = tr.updates
         mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta, ids)
         all_pts = np.vstack([points, mem_pts])

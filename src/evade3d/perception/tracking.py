@@ -18,6 +18,13 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    speed along an observed direction exceeds the known maximum obstacle speed by more
    than three of its standard deviations (then the fit is wrong);
 5. tracks not seen for ``memory_time`` die.
+
+Dense clouds. A track stores at most ``MAX_TRACK_POINTS`` points of each ping (a fixed
+pseudo-random subset, like a sparser sonar: the fits, the association cost and the
+memory see those; measured: a moving primitive on a few hundred points per ping is
+within the noise of one on all) and at most ``MAX_TRACK_CLOUDS`` clouds: the newest
+``MODEL_PINGS`` and older ones at least memory_time / (``MAX_TRACK_CLOUDS`` −
+``MODEL_PINGS``) apart (a 12 Hz sonar would otherwise hold 120 clouds per track).
 """
 
 from __future__ import annotations
@@ -43,8 +50,18 @@ from evade3d.perception.registration import (
 from evade3d.perception.segmentation import cluster_distance
 
 MODEL_PINGS = 6  # clouds of a track an estimate uses (the newest and five before)
+MAX_TRACK_POINTS = 256  # points of one ping a track stores, at most (module docstring)
+MAX_TRACK_CLOUDS = 24  # clouds a track stores, at most
 GATE_SIGMAS = 3.0
 _NO_MATCH = 1e9
+
+
+def thin(idx: np.ndarray, cap: int = MAX_TRACK_POINTS) -> np.ndarray:
+    """At most ``cap`` of the indices ``idx``, a fixed pseudo-random subset in order."""
+    if len(idx) <= cap:
+        return idx
+    pick = np.random.default_rng(len(idx)).choice(len(idx), cap, replace=False)
+    return idx[np.sort(pick)]
 
 
 @dataclass(eq=False)
@@ -138,7 +155,8 @@ class Tracker:
         for tr in self.tracks:
             tr.kf.predict(time - tr.time)
             tr.time = time
-        clusters = [np.flatnonzero(labels == c) for c in range(k)]
+        order = np.argsort(labels, kind="stable")
+        clusters = np.split(order, np.cumsum(np.bincount(labels, minlength=k))[:-1])
         ranges = np.linalg.norm(points - sensor, axis=1)
         cost, gate = self._costs(time, points, ranges, clusters)
         members: dict[int, list[int]] = {}
@@ -163,7 +181,8 @@ class Tracker:
         track_of_point = np.full(len(points), -1, dtype=np.int64)
         for c, rs in members.items():
             idx = np.concatenate([clusters[r] for r in rs])
-            self._update(self.tracks[c], time, sensor, points[idx], ranges[idx])
+            kept = thin(np.sort(idx))
+            self._update(self.tracks[c], time, sensor, points[kept], ranges[kept])
             track_of_point[idx] = self.tracks[c].id
         survivors = [
             tr
@@ -178,7 +197,7 @@ class Tracker:
                     time=time,
                     kf=VelocityKF(prior_std=cfg.max_speed / 2.0, accel_std=cfg.accel_std),
                 )
-                tr.clouds.append(Cloud(time, points[idx], sensor))
+                tr.clouds.append(Cloud(time, points[thin(idx)], sensor))
                 self._next_id += 1
                 survivors.append(tr)
                 track_of_point[idx] = tr.id
@@ -201,7 +220,7 @@ class Tracker:
             age = time - newest.time
             sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1])) * age
             for r, idx in enumerate(clusters):
-                d, _ = tree.query(points[idx])
+                d, _ = tree.query(points[thin(idx)])
                 cost[r, c] = float(np.median(d))
                 gate[r, c] = reach[r] + GATE_SIGMAS * sigma
         return cost, gate
@@ -214,6 +233,8 @@ class Tracker:
         tr.clouds.append(Cloud(time, pts, sensor))
         while time - tr.clouds[0].time > cfg.memory_time:
             tr.clouds.popleft()
+        if len(tr.clouds) > MAX_TRACK_CLOUDS:
+            self._space_out(tr)
         fit = self._estimate(tr, history, time, pts, ranges)
         if fit is None or fit.scale > FIT_SIGMAS * cfg.noise + FIT_SLACK:
             return  # no estimate, or one whose residuals say it does not explain the cloud
@@ -225,6 +246,17 @@ class Tracker:
         primitive = fit.model in ("plane", "planes", "cylinder", "sphere")
         inflation = len(history) + 1 if primitive else 1
         tr.kf.update(fit.velocity, fit.directions, fit.variances * inflation)
+
+    def _space_out(self, tr: Track) -> None:
+        """Keep the newest ``MODEL_PINGS`` clouds and older ones evenly spaced in time."""
+        clouds = list(tr.clouds)
+        spacing = self.config.memory_time / (MAX_TRACK_CLOUDS - MODEL_PINGS)
+        older, kept = clouds[:-MODEL_PINGS], []
+        for cloud in older:
+            if not kept or cloud.time - kept[-1].time >= spacing:
+                kept.append(cloud)
+        kept = kept[-(MAX_TRACK_CLOUDS - MODEL_PINGS) :]
+        tr.clouds = deque(kept + clouds[-MODEL_PINGS:])
 
     def _estimate(
         self,
