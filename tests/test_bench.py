@@ -12,8 +12,11 @@ def test_bench_quick_writes_records(tmp_path, capsys):
     assert {"nproc", "cpu", "numpy"} <= set(doc["machine"])
     records = doc["records"]
     steps = [r for r in records if "implementation" in r and "points" in r]
-    assert {(r["points"], r["implementation"]) for r in steps} == {
-        (n, impl) for n in (16, 100) for impl in ("fast", "reference")
+    assert {(r["points"], r["implementation"], r["perception"]) for r in steps} == {
+        (n, impl, perc)
+        for n in (16, 100)
+        for impl in ("fast", "reference")
+        for perc in ("paper", "tracked")  # the default configuration's is measured too
     }
     for r in steps:
         assert r["p50_ms"] > 0 and r["p95_ms"] >= r["p50_ms"]

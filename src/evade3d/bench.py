@@ -1,6 +1,7 @@
 """``evade3d bench``: the control step's cost at real sonar density, in one process.
 
-Measures ``Evader.step`` (perception + decision) at 100, 1,024, 16,384 and 65,536 rays
+Measures ``Evader.step`` (perception + decision), for every perception (the default
+configuration's first; ``--perception`` picks one), at 100, 1,024, 16,384 and 65,536 rays
 per ping (10², 32², 128², 256² beams over the paper's 180° × 180° field) for the literal
 ``reference`` checker and the ``fast`` one, on pings of the sonar model in a dead-end
 canyon: a wall ahead, walls either side, the seafloor below and a sphere moving across
@@ -40,7 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--repeats", type=int, default=None, help="timed steps per size")
     p.add_argument(
-        "--perception", default="paper", help="perception to run in the step (default paper)"
+        "--perception",
+        default="all",
+        help="perception to run in the step: a name, or all (default: every one, the "
+        "default configuration's first)",
     )
     p.set_defaults(func=run)
 
@@ -150,7 +154,9 @@ def scenario_walls(implementation: str, perception: str) -> list[dict]:
         sc = load_scenario(bundled_scenario(name))
         sc = sc.model_copy(
             update={
-                "controller": sc.controller.model_copy(update={"implementation": implementation})
+                "controller": sc.controller.model_copy(
+                    update={"implementation": implementation, "perception": perception}
+                )
             }
         )
         t0 = time.perf_counter()
@@ -208,9 +214,15 @@ def _say(*parts: object, err: bool = False) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from evade3d.control.controller import CHECKERS, PERCEPTIONS
+    from evade3d.config import ControllerConfig
+    from evade3d.control.controller import PERCEPTIONS
 
-    if args.perception not in PERCEPTIONS:
+    default = ControllerConfig().perception
+    if args.perception == "all":
+        perceptions = [default] + [p for p in PERCEPTIONS if p != default]
+    else:
+        perceptions = [args.perception]
+    if any(p not in PERCEPTIONS for p in perceptions):
         _say(f"evade3d bench: unknown perception {args.perception!r}", err=True)
         return 2
     if min(args.sizes) < 1 or (args.repeats is not None and args.repeats < 1):
@@ -221,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
     info = machine()
     _say(f"machine: {info['nproc']} x {info['cpu']}, numpy {info['numpy']}")
     head = (
-        f"{'rays':>7} {'points':>7} {'impl':<10} {'p50_ms':>9} {'p95_ms':>9} "
+        f"{'rays':>7} {'points':>7} {'perception':<10} {'impl':<10} {'p50_ms':>9} {'p95_ms':>9} "
         f"{'percep_ms':>9} {'decide_ms':>9} {'ratio':>6}  branches"
     )
     _say(head)
@@ -230,46 +242,30 @@ def run(args: argparse.Namespace) -> int:
         repeats = args.repeats or (3 if args.quick else 15)
         clouds = pings(rays, warmup + repeats)
         mean_points = sum(len(c) for c in clouds) / len(clouds)
-        by_impl = {}
-        for impl in ("fast", "reference"):
-            if impl not in CHECKERS:
-                continue
-            reps = repeats
-            if impl == "reference" and rays > 4096:
-                if args.quick and rays > 16_384:
-                    continue  # minutes per step
-                reps = min(repeats, 2 if args.quick else 5)
-            row = time_steps(clouds[: warmup + reps], impl, args.perception, warmup)
-            row = {"points": rays, "points_mean": mean_points, "implementation": impl, **row}
-            by_impl[impl] = row
-            records.append(row)
-        ratio = None
-        if "reference" in by_impl:
-            ratio = by_impl["reference"]["p50_ms"] / by_impl["fast"]["p50_ms"]
-            by_impl["fast"]["ratio_reference_over_fast"] = ratio
-            by_impl["fast"]["decision_ratio"] = (
-                by_impl["reference"]["decision_p50_ms"] / by_impl["fast"]["decision_p50_ms"]
-            )
-        for impl, row in by_impl.items():
-            r = f"{ratio:6.1f}" if impl == "fast" and ratio else " " * 6
-            _say(
-                f"{rays:>7} {mean_points:>7.0f} {impl:<10} {row['p50_ms']:>9.2f} "
-                f"{row['p95_ms']:>9.2f} {row['perception_p50_ms']:>9.2f} "
-                f"{row['decision_p50_ms']:>9.2f} {r}  {row['branches']}"
-            )
+        for perception in perceptions:
+            _bench_size(records, clouds, rays, mean_points, perception, repeats, warmup, args)
     _say()
-    for impl in ("fast",) if args.quick else ("fast", "reference"):
-        for row in scenario_walls(impl, args.perception):
-            records.append(row)
-            _say(
-                f"{row['scenario']:<8} {impl:<10} {row['wall_s']:7.3f} s  "
-                f"({row['steps']} steps, {row['outcome']}; "
-                f"paper MATLAB {row['paper_matlab_s']:.0f} s)"
-            )
+    for perception in perceptions[:1] if args.quick else perceptions:
+        for impl in ("fast",) if args.quick else ("fast", "reference"):
+            for row in scenario_walls(impl, perception):
+                records.append(row)
+                _say(
+                    f"{row['scenario']:<8} {perception:<10} {impl:<10} {row['wall_s']:7.3f} s  "
+                    f"({row['steps']} steps, {row['outcome']}; "
+                    f"paper MATLAB {row['paper_matlab_s']:.0f} s)"
+                )
     largest = max(args.sizes)
-    peak = peak_memory_mb(pings(largest, warmup + 1, seed=1), args.perception)
-    records.append({"measure": "peak_memory_mb", "points": largest, "peak_mb": peak})
-    _say(f"peak memory of one step at {largest} rays: {peak:.1f} MB over the baseline")
+    for perception in perceptions:
+        peak = peak_memory_mb(pings(largest, warmup + 1, seed=1), perception)
+        records.append(
+            {
+                "measure": "peak_memory_mb",
+                "points": largest,
+                "perception": perception,
+                "peak_mb": peak,
+            }
+        )
+        _say(f"peak memory of one step at {largest} rays, {perception}: {peak:.1f} MB over base")
     cold = cold_start_s(1 if args.quick else 5)
     records.append({"measure": "import_version_s", "wall_s": cold})
     _say(f"import evade3d + evade3d --version (fresh interpreter): {cold:.3f} s")
@@ -279,3 +275,42 @@ def run(args: argparse.Namespace) -> int:
         args.json.write_text(json.dumps(doc, indent=2) + "\n")
         _say(f"records in {args.json}")
     return 0
+
+
+def _bench_size(records, clouds, rays, mean_points, perception, repeats, warmup, args) -> None:
+    """Time one size with one perception, both checkers; append records, print rows."""
+    from evade3d.control.controller import CHECKERS
+
+    by_impl = {}
+    for impl in ("fast", "reference"):
+        if impl not in CHECKERS:
+            continue
+        reps = repeats
+        if impl == "reference" and rays > 4096:
+            if args.quick and rays > 16_384:
+                continue  # minutes per step
+            reps = min(repeats, 2 if args.quick else 5)
+        row = time_steps(clouds[: warmup + reps], impl, perception, warmup)
+        row = {
+            "points": rays,
+            "points_mean": mean_points,
+            "implementation": impl,
+            "perception": perception,
+            **row,
+        }
+        by_impl[impl] = row
+        records.append(row)
+    ratio = None
+    if "reference" in by_impl:
+        ratio = by_impl["reference"]["p50_ms"] / by_impl["fast"]["p50_ms"]
+        by_impl["fast"]["ratio_reference_over_fast"] = ratio
+        by_impl["fast"]["decision_ratio"] = (
+            by_impl["reference"]["decision_p50_ms"] / by_impl["fast"]["decision_p50_ms"]
+        )
+    for impl, row in by_impl.items():
+        r = f"{ratio:6.1f}" if impl == "fast" and ratio else " " * 6
+        _say(
+            f"{rays:>7} {mean_points:>7.0f} {perception:<10} {impl:<10} {row['p50_ms']:>9.2f} "
+            f"{row['p95_ms']:>9.2f} {row['perception_p50_ms']:>9.2f} "
+            f"{row['decision_p50_ms']:>9.2f} {r}  {row['branches']}"
+        )

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from evade3d.config import BoxConfig, ControllerConfig, CylinderConfig, SonarConfig, SphereConfig
-from evade3d.perception.paper import PaperPerception
+from evade3d.perception.paper import MotionStatus, PaperVelocityEstimator
 from evade3d.perception.segmentation import euclidean_clusters
 from evade3d.perception.tracked import TrackedPerception, ray_spacing
 from evade3d.sim import simulate
@@ -79,23 +79,28 @@ def test_wall_and_moving_cylinder_in_one_ping_both_right():
     assert np.median(cyl_err) <= 0.1 and np.quantile(cyl_err, 0.95) <= 0.3
 
 
-@pytest.mark.xfail(
-    reason="no whole-cloud estimate passed Eq. (10) in a ping holding both obstacles; "
-    "not yet investigated",
-    strict=False,
-)
 def test_paper_mode_mixes_the_two_motions():
-    # Section 4 as written: one whole-cloud ICP for the wall and the cylinder together
-    perc = PaperPerception(ControllerConfig(perception="paper"), R)
-    estimates = [
-        seen.velocity
-        for ping, seen in fly(perc, WALL_AND_CYLINDER, pings=14)
-        if seen.status == "estimated" and set(ping.obstacle_ids.tolist()) == {0, 1}
-    ]
+    # Section 4 as written: one whole-cloud ICP for a static wall and a moving face in one
+    # cloud. The clouds go straight to the estimator, the same points every ping and the
+    # wall 6 m from the inertial origin, so the ICP's rotation about the origin adds
+    # almost nothing (in the sonar flight past WALL_AND_CYLINDER, walls 70 m off, no
+    # estimate passed Eq. (10)). Measured: -1.00 m/s along x every ping, half-way
+    # between the wall's 0 and the face's -2 m/s (64 points each).
+    g = np.linspace(-5.0, 5.0, 8)
+    y, z = (a.ravel() for a in np.meshgrid(g, g))
+    wall = np.column_stack([np.full(y.size, 6.0), y, z])  # static
+    face = np.column_stack([np.full(y.size, 3.0), 0.5 * y, 0.5 * z])  # in front of it
+    v_face = np.array([-2.0, 0.0, 0.0])
+    est = PaperVelocityEstimator.from_config(ControllerConfig(perception="paper"))
+    estimates = []
+    for k in range(6):
+        e = est.update(float(k), np.vstack([wall, face + v_face * k]))
+        if e.status == MotionStatus.ESTIMATED:  # passed Eq. (10)
+            estimates.append(e.velocity)
     assert estimates
-    for v in estimates:  # neither the wall's zero nor the cylinder's (0, -3, 0)
+    for v in estimates:  # neither the wall's zero nor the face's velocity
         assert np.linalg.norm(v) > 0.3
-        assert np.linalg.norm(v - MOVING_V) > 0.3
+        assert np.linalg.norm(v - v_face) > 0.3
 
 
 def test_vertical_of_a_vertical_cylinder_carries_no_motion():

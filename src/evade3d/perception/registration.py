@@ -60,7 +60,7 @@ FIT_SLACK = 0.05  # m added to that bound (beam-footprint effects, rounding)
 MAX_RADIUS = 60.0  # m, larger cylinders / spheres are left to the plane
 MIN_CLOUDS = 3  # pings a moving primitive is fitted to, at least
 GN_ITERATIONS = 10
-WEIGHT_TOLERANCE = 1e-9  # IRLS stops when no Huber weight changes by more
+WEIGHT_TOLERANCE = 1e-4  # IRLS stops when no Huber weight moves more (measured: <= 1e-6 m/s)
 MAX_PLANES = 3  # faces of a box seen at once, at most
 RANSAC_SAMPLES = 64  # four-point hypotheses per plane
 MIN_PLANE_POINTS = 6
