@@ -140,6 +140,9 @@ def test_counts_match_reference_on_every_candidate():
             fast.counts(cands.velocities), s.checker.counts(cands.velocities)
         )
         assert fast.first_safe(cands.velocities) == s.checker.first_safe(cands.velocities)
+        np.testing.assert_array_equal(
+            fast.safe_mask(cands.velocities), s.checker.safe_mask(cands.velocities)
+        )
 
 
 def test_borderline_points_are_decided_bit_for_bit_alike():

@@ -198,8 +198,7 @@ class CostSearch:
 
     def __call__(self, s: Situation) -> Decision:
         vel, yaw_off, pitch_off = self.candidates(s)
-        counts = s.checker.counts(vel)
-        safe = counts == 0
+        safe = s.checker.safe_mask(vel)  # Lemma 1 for every candidate
         # with safe candidates only their margins matter: evaluate those alone; without,
         # the ranking decides where the vehicle goes, so use a four times finer cloud
         rows = np.flatnonzero(safe) if safe.any() else np.arange(len(vel))
@@ -213,7 +212,7 @@ class CostSearch:
         ttc[rows], margin[rows], intrusion[rows] = conflict_times(
             s.position, vel[rows], pts, pvel, prad, s.horizon, ESCAPE_STEPS * s.dt
         )
-        terms = self._terms(s, vel, yaw_off, margin, bool(counts[0] > 0))
+        terms = self._terms(s, vel, yaw_off, margin, not safe[0])
         w = self.weights
         cost = sum(getattr(w, k) * terms[k] for k in asdict(w))
         if safe.any():
@@ -258,7 +257,8 @@ class CostSearch:
                 "chosen": best,
                 "runner_up": runner,
             }
-        return Decision(vel[best], branch, int(counts[best]), len(vel), details)
+        count = 0 if safe[best] else int(s.checker.counts(vel[best : best + 1])[0])
+        return Decision(vel[best], branch, count, len(vel), details)
 
     def _terms(
         self,

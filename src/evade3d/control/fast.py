@@ -76,6 +76,20 @@ class FastChecker(LemmaChecker):
             )
         return out
 
+    def safe_mask(self, candidates: FloatArray) -> np.ndarray:
+        """(m,) bool, as the reference; a candidate leaves at its first failing point."""
+        candidates = np.asarray(candidates, dtype=float)
+        if len(self.points) == 0:
+            return np.ones(len(candidates), dtype=bool)
+        if len(self.points) * len(candidates) <= _SMALL_PAIRS:
+            return super().safe_mask(candidates)
+        out = np.empty(len(candidates), dtype=bool)
+        for lo in range(0, len(candidates), _COUNT_BATCH):
+            out[lo : lo + _COUNT_BATCH] = (
+                self._capped_counts(candidates[lo : lo + _COUNT_BATCH], 1) == 0
+            )
+        return out
+
     def first_safe(self, candidates: FloatArray) -> int | None:
         """Index of the first candidate that meets the requirement for every point."""
         candidates = np.asarray(candidates, dtype=float)

@@ -131,6 +131,10 @@ class LemmaChecker:
             out[lo : lo + step] = (segment_clearance_sq(rel, disp) <= r2).sum(axis=1)
         return np.minimum(out, self.max_count + 1)
 
+    def safe_mask(self, candidates: FloatArray) -> np.ndarray:
+        """(m,) bool: which candidates meet the requirement for every point."""
+        return self.counts(candidates) == 0
+
     def first_safe(self, candidates: FloatArray) -> int | None:
         """Index of the first candidate that meets the requirement for every point."""
         hits = np.flatnonzero(self.counts(candidates) == 0)
