@@ -168,8 +168,8 @@ VELOCITY_SCENARIOS = [
     pytest.param(
         "moving-overtaking-sphere",
         marks=pytest.mark.xfail(
-            reason="measured: static wall median speed 0.04-0.26 m/s over seeds 0-2 (target "
-            "0.05): plane fits on few columns of a wall",
+            reason="measured (method paper, seeds 0-2): static wall median speed 0.89, 0.27, "
+            "0.13 m/s (target 0.05): plane fits on few columns of a wall",
             strict=False,
         ),
     ),
