@@ -68,6 +68,10 @@ class SonarConfig(Model):
     vertical_rays: PositiveInt = 10
     noise_std: NonNegative = 0.05
     detection_rate: Probability = 0.95
+    # sensor faults (issue 6; 0 = nominal): sim.py drops pings, sonar.py adds outliers
+    ping_dropout_rate: Probability = 0.0  # probability that a ping is missing (starts a dropout)
+    ping_dropout_burst: NonNegative = 0.0  # s, a dropout lasts this long; 0 = single pings
+    outlier_rate: Probability = 0.0  # fraction of rays returning a uniform random range
 
     @property
     def horizontal_fov(self) -> float:

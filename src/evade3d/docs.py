@@ -52,6 +52,16 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
     "sonar.vertical_rays": ("", "beams across the vertical field of view"),
     "sonar.noise_std": ("m", "standard deviation of the point noise per axis (Eq. 29)"),
     "sonar.detection_rate": ("", "probability that a beam returns its hit"),
+    "sonar.ping_dropout_rate": (
+        "",
+        "fault: probability that a ping is missing (starts a dropout); the controller "
+        "gets points=None",
+    ),
+    "sonar.ping_dropout_burst": ("s", "fault: a dropout lasts this long; 0 = single pings"),
+    "sonar.outlier_rate": (
+        "",
+        "fault: fraction of beams that return a uniformly random range in (0, range]",
+    ),
     "controller.method": ("", "decision rule: the paper's (Secs. 5-6), this project's, a baseline"),
     "controller.perception": (
         "",

@@ -14,7 +14,7 @@ from evade3d.control.controller import BRANCHES, Evader
 from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.geometry import FloatArray, segment_point_distance, yaw_pitch
 from evade3d.perception.tracked import SonarAware
-from evade3d.sonar import Sonar
+from evade3d.sonar import Ping, Sonar
 from evade3d.world import World
 
 
@@ -31,7 +31,8 @@ class Episode:
     points : (P, 3) every sensed objectPoint, with points_step and points_obstacle : (P,);
     points_velocity : (P, 3) the velocity perception gave each point and points_updates : (P,)
     how many estimates it rested on (its track's registrations; for a perception without
-    tracks, the accepted whole-cloud estimates so far).
+    tracks, the accepted whole-cloud estimates so far); ping_missing : (K,) bool, the steps
+    whose ping was dropped (``sonar.ping_dropout_rate``; the controller got points=None).
     """
 
     scenario: ScenarioConfig
@@ -58,6 +59,7 @@ class Episode:
     step_ms: FloatArray = field(default_factory=lambda: np.empty(0))  # (K,) controller ms/step
     points_velocity: FloatArray = field(default_factory=lambda: np.empty((0, 3)))
     points_updates: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    ping_missing: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=bool))
 
     @property
     def steps(self) -> int:
@@ -119,7 +121,7 @@ class Episode:
         more than ``settle`` updates: ‖v̂ − v‖ on moving obstacles, ‖v̂‖ on static ones
         (m/s; median, p95 and the number of points; None without such points)."""
         truth = np.array([o.velocity for o in self.scenario.obstacles]).reshape(-1, 3)
-        ok = self.points_updates > settle
+        ok = (self.points_updates > settle) & (self.points_obstacle >= 0)  # no outliers
         v_true = truth[self.points_obstacle[ok]]
         err = np.linalg.norm(self.points_velocity[ok] - v_true, axis=1)
         moving = np.any(v_true != 0.0, axis=1)
@@ -143,6 +145,32 @@ def random_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)
     )
     return sonar_rng, process_rng
+
+
+def dropout_stream(seed: int) -> np.random.Generator:
+    """The ping-dropout generator of a run: a third child of ``SeedSequence(seed)``, so
+    the sonar and process streams (the first two) are the same with or without faults."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2])
+
+
+class Dropout:
+    """Which pings are missing: one ``random()`` draw per ping, every ping (so the stream
+    does not depend on the outcome); a draw below ``ping_dropout_rate`` starts a dropout
+    that covers the pings with time < start + ``ping_dropout_burst`` (just this ping if 0).
+    """
+
+    def __init__(self, rate: float, burst: float, rng: np.random.Generator) -> None:
+        self.rate, self.burst, self.rng = rate, burst, rng
+        self._until = -math.inf
+
+    def missing(self, t: float) -> bool:
+        u = self.rng.random()
+        if t < self._until - 1e-9:  # pings at start + k·dt, k·dt < burst
+            return True
+        if u < self.rate:
+            self._until = t + self.burst
+            return True
+        return False
 
 
 def start_heading(
@@ -217,6 +245,12 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     """
     seed = scenario.seed if seed is None else int(seed)
     sonar_rng, process_rng = random_streams(seed)
+    son = scenario.sonar
+    dropout = (
+        Dropout(son.ping_dropout_rate, son.ping_dropout_burst, dropout_stream(seed))
+        if son.ping_dropout_rate > 0.0
+        else None
+    )
     params = StepParams.from_scenario(scenario)
     world = params.world
     sonar = Sonar(scenario.sonar)
@@ -238,6 +272,7 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     v_obs = np.empty((n_max, 3))
     violations = np.zeros(n_max, dtype=np.int64)
     step_ms = np.empty(n_max)
+    missing = np.zeros(n_max, dtype=bool)
     pts, pts_step, pts_obs, pts_vel, pts_upd = [], [], [], [], []
     estimates = 0  # accepted whole-cloud estimates, for a perception without tracks
 
@@ -251,9 +286,12 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     k = 0
     while k < n_max:
         t = k * dt
-        ping = sonar.ping(world, q, psi, theta, t, sonar_rng)
+        ping = sonar.ping(world, q, psi, theta, t, sonar_rng)  # drawn even if dropped
+        if dropout is not None and dropout.missing(t):
+            missing[k] = True
+            ping = Ping(np.empty((0, 3)), *(np.empty(0, dtype=np.int64),) * 2, np.empty(0))
         tic = wallclock.perf_counter()
-        cmd, rec = evader.step(t, q, v, ping.points, goal)
+        cmd, rec = evader.step(t, q, v, None if missing[k] else ping.points, goal)
         step_ms[k] = (wallclock.perf_counter() - tic) * 1e3
         moved = transition(q, cmd, t, process_rng, params)  # Eqs. (4), (28)
         q_next = moved.position
@@ -315,4 +353,5 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
         step_ms=step_ms[:k].copy(),
         points_velocity=np.concatenate(pts_vel) if pts else np.empty((0, 3)),
         points_updates=np.concatenate(pts_upd) if pts else np.empty(0, dtype=np.int64),
+        ping_missing=missing[:k].copy(),
     )

@@ -10,6 +10,10 @@ index ``j // horizontal_rays`` and azimuth index ``j % horizontal_rays``.
 
 Each ping casts every beam, keeps a ray with probability ``detection_rate`` and adds
 Gaussian noise of standard deviation ``noise_std`` per axis to each hit (Eq. (29)).
+
+Fault model (issue 6, off by default): with ``outlier_rate`` > 0 a beam is an outlier
+with that probability, whatever it hit and whether it was detected: it returns a range
+drawn uniformly in (0, ``range``] along the beam, no noise, obstacle id −1.
 """
 
 from __future__ import annotations
@@ -54,11 +58,12 @@ class Ping:
     points : (n, 3) float
         Noisy hit points x_i [m], Eq. (29).
     obstacle_ids : (n,) int64
-        Index in ``World.obstacles`` of the obstacle each ray hit (evaluation only).
+        Index in ``World.obstacles`` of the obstacle each ray hit (evaluation only);
+        −1 for an outlier return.
     ray_ids : (n,) int64
         Beam index of each point, into ``Sonar.directions_body``.
     ranges : (n,) float
-        Noise-free range [m] along the beam.
+        Noise-free range [m] along the beam (an outlier's random range).
     """
 
     points: FloatArray
@@ -139,13 +144,15 @@ class Sonar:
             Time [s].
         rng : numpy.random.Generator
             Consumed identically on every ping: ``random(m)`` for detection, then
-            ``standard_normal((m, 3))`` for noise.
+            ``standard_normal((m, 3))`` for noise; only if ``outlier_rate`` > 0, then
+            ``random(m)`` for which beams are outliers and ``random(m)`` for their ranges
+            (so a nominal sonar draws exactly what it drew before outliers existed).
 
         Returns
         -------
         Ping
-            Hits of the detected rays within range, in beam order; empty (0, 3) arrays
-            if there are none.
+            Hits of the detected rays within range and the outlier returns, in beam
+            order; empty (0, 3) arrays if there are none.
         """
         if not isinstance(rng, np.random.Generator):
             raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
@@ -156,11 +163,21 @@ class Sonar:
         m = self.num_rays
         detect = rng.random(m) < cfg.detection_rate  # per ray per ping
         noise = rng.standard_normal((m, 3))
-        keep = np.flatnonzero(detect & np.isfinite(ranges))
-        points = q + ranges[keep, None] * dirs[keep] + cfg.noise_std * noise[keep]  # Eq. (29)
+        hit = detect & np.isfinite(ranges)
+        ids = ids.astype(np.int64)
+        noise *= cfg.noise_std
+        if cfg.outlier_rate > 0.0:  # spurious returns replace whatever the beam saw
+            outlier = rng.random(m) < cfg.outlier_rate
+            spurious = (1.0 - rng.random(m)) * cfg.range  # uniform in (0, range]
+            hit |= outlier
+            ranges = np.where(outlier, spurious, ranges)
+            ids = np.where(outlier, -1, ids)
+            noise[outlier] = 0.0
+        keep = np.flatnonzero(hit)
+        points = q + ranges[keep, None] * dirs[keep] + noise[keep]  # Eq. (29)
         return Ping(
             points=points.reshape(-1, 3),
-            obstacle_ids=ids[keep].astype(np.int64),
+            obstacle_ids=ids[keep],
             ray_ids=keep.astype(np.int64),
             ranges=ranges[keep],
         )

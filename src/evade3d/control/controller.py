@@ -21,7 +21,7 @@ from evade3d.control.fast import FastChecker
 from evade3d.control.limits import VehicleLimits, speed_window, turn_limit
 from evade3d.control.safety import LemmaChecker
 from evade3d.control.situation import Decision, Situation
-from evade3d.control.thinning import thin_cloud
+from evade3d.control.thinning import Thinning, thin_cloud
 from evade3d.errors import InputError
 from evade3d.geometry import FloatArray, yaw_pitch
 from evade3d.perception.base import Perception
@@ -50,6 +50,8 @@ class DecisionRecord:
     points_dropped: int  # non-finite rows removed from the input
     speed_window: tuple[float, float]
     state_outside_limits: bool  # the current speed is outside [s_min, s_max]
+    ping_missing: bool = False  # no ping this step (points=None): perception aged its last data
+    data_age: float = 0.0  # s, age of the newest points used (0 for a fresh ping)
     notes: tuple[str, ...] = ()
     details: dict[str, Any] = field(default_factory=dict)
 
@@ -131,25 +133,39 @@ class Evader:
         time: float,
         position: ArrayLike,
         velocity: ArrayLike,
-        points: ArrayLike,
+        points: ArrayLike | None,
         goal: ArrayLike,
     ) -> tuple[FloatArray, DecisionRecord]:
         """Decide the velocity command for the next sample.
 
         time : s, strictly increasing between calls. position, velocity, goal : (3,)
-        inertial frame (NED). points : (n, 3) objectPoints in the inertial frame.
+        inertial frame (NED). points : (n, 3) objectPoints in the inertial frame; an
+        empty array is a ping that saw nothing, ``None`` means no ping this sample
+        (dropout): perception ages its last data to ``time`` (``coast``) and the record
+        says so (``ping_missing``, ``data_age``).
         Returns the command (3,) m/s and the decision record.
         """
         t = self._check_time(time)
         q = _vector("position", position)
         v = _vector("velocity", velocity)
         g = _vector("goal", goal)
-        pts, dropped = clean_points(points)
-        pts, thinned = thin_cloud(pts)  # huge clouds: conservative voxel downsampling
+        missing = points is None
+        if missing:
+            dropped, thinned = 0, Thinning()
+        else:
+            pts, dropped = clean_points(points)
+            pts, thinned = thin_cloud(pts)  # huge clouds: conservative voxel downsampling
         self._last_time = t
 
         psi, theta, notes = self._heading(v, q, g)
-        seen = self.perception.update(t, q, psi, theta, pts)  # Section 4
+        if missing:  # Section 4 without a measurement: the last data aged, never as fresh
+            seen = self.perception.coast(t, q, psi, theta)
+            notes += (
+                f"ping missing: last data aged {seen.details['data_age']:.3g} s "
+                "by the estimated velocities",
+            )
+        else:
+            seen = self.perception.update(t, q, psi, theta, pts)  # Section 4
         window = speed_window(float(np.linalg.norm(v)), self.limits, self.dt)  # Eq. (17)
         checker = self.checker_type(
             q,
@@ -197,6 +213,8 @@ class Evader:
             points_dropped=dropped,
             speed_window=(window.low, window.high),
             state_outside_limits=window.recovering,
+            ping_missing=missing,
+            data_age=float(seen.details.get("data_age", 0.0)) if missing else 0.0,
             notes=notes,
             details={**seen.details, **decision.details, **thinned.details},
         )

@@ -69,15 +69,31 @@ def _sonar(**changes: Callable[[Any], Any]) -> Callable[[ScenarioConfig], Scenar
     return apply
 
 
+def _dropout(fraction: float, burst: float = 0.0) -> Callable[[ScenarioConfig], ScenarioConfig]:
+    """``fraction`` of the pings missing, in dropouts of ``burst`` s (B = ⌈burst/dt⌉ pings):
+    a dropout starts at a received ping with probability r = f / (B − f·(B − 1)), so that
+    the long-run missing fraction r·B / (1 + r·(B − 1)) is f whatever the burst."""
+
+    def apply(sc: ScenarioConfig) -> ScenarioConfig:
+        b = max(1, math.ceil(burst / sc.dt - 1e-9))
+        rate = fraction / (b - fraction * (b - 1))
+        return _sonar(ping_dropout_rate=lambda _: rate, ping_dropout_burst=lambda _: burst)(sc)
+
+    return apply
+
+
 FAULTS: dict[str, Callable[[ScenarioConfig], ScenarioConfig]] = {
     "nominal": lambda sc: sc,
     "noise-3x": _sonar(noise_std=lambda x: 3.0 * x),
     "detection-0.7": _sonar(detection_rate=lambda x: 0.7),
+    "dropout-10": _dropout(0.10),
+    "dropout-30": _dropout(0.30),
+    "burst-3s": _dropout(0.10, burst=3.0),  # 10 % of the pings, in dropouts of 3 s
+    "outliers-1": _sonar(outlier_rate=lambda _: 0.01),
 }
 """Sensor faults as scenario transforms, so a faulty episode is still a scenario file
-that ``evade3d run`` replays. Issue 6 also asks for ping dropout (10 %, 30 %, bursts of
-3 s) and 1 % spurious outlier returns; they need the sonar model to support them (a
-config field each) and join this table then."""
+that ``evade3d run`` replays (the sonar keys ``ping_dropout_rate``, ``ping_dropout_burst``
+and ``outlier_rate`` carry the dropout and outlier faults)."""
 STRESS_FAULTS = tuple(f for f in FAULTS if f != "nominal")
 
 

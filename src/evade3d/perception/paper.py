@@ -172,14 +172,17 @@ class PaperPerception:
     def __init__(self, config: ControllerConfig, safety_radius: float) -> None:
         self.estimator = PaperVelocityEstimator.from_config(config)
         self.safety_radius = float(safety_radius)
+        self._last: tuple[float, FloatArray] | None = None  # (time, cloud) of the last ping
 
     def reset(self) -> None:
         self.estimator.reset()
+        self._last = None
 
     def update(
         self, time: float, position: FloatArray, psi: float, theta: float, points: FloatArray
     ) -> Perceived:
         est = self.estimator.update(time, points)
+        self._last = (float(time), points)
         n = len(points)
         return Perceived(
             points=points,
@@ -187,4 +190,24 @@ class PaperPerception:
             radii=np.full(n, self.safety_radius),
             velocity=est.velocity,
             status=str(est.status),
+        )
+
+    def coast(self, time: float, position: FloatArray, psi: float, theta: float) -> Perceived:
+        """No ping at ``time``: the last cloud moved on by v_O·Δt (Δt its age); the ICP
+        estimator is not updated (a missing ping is not an empty one)."""
+        v = self.estimator.velocity
+        if self._last is None:
+            points, age = np.empty((0, 3)), 0.0
+        else:
+            seen, points = self._last
+            age = float(time) - seen
+            points = points + v * age
+        n = len(points)
+        return Perceived(
+            points=points,
+            velocities=np.broadcast_to(v, (n, 3)),
+            radii=np.full(n, self.safety_radius),
+            velocity=v,
+            status="coasted",
+            details={"data_age": age},
         )

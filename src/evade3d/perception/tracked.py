@@ -26,6 +26,7 @@ memory) is the paper's sonar unless ``use_sonar`` gives another (the simulator d
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Protocol, runtime_checkable
 
@@ -82,6 +83,7 @@ class TrackedPerception:
     def use_sonar(self, config: SonarConfig) -> None:
         """Model this sonar (beam spacing, field of view); forgets every track."""
         self.sonar = Sonar(config)
+        self._last_time = None  # time of the last ping (for the age of coasted data)
         cfg = self.config
         self.tracker = Tracker(
             TrackerConfig(
@@ -97,10 +99,12 @@ class TrackedPerception:
 
     def reset(self) -> None:
         self.tracker.reset()
+        self._last_time: float | None = None
 
     def update(
         self, time: float, position: FloatArray, psi: float, theta: float, points: FloatArray
     ) -> Perceived:
+        self._last_time = float(time)
         labels, k = euclidean_clusters(points, position, self.tracker.config.ray_spacing)
         ids = self.tracker.step(time, position, points, labels, k)
         tracks = {tr.id: tr for tr in self.tracker.tracks}
@@ -152,6 +156,63 @@ class TrackedPerception:
             velocity=summary,
             status=status,
             details=details,
+        )
+
+    def coast(self, time: float, position: FloatArray, psi: float, theta: float) -> Perceived:
+        """No ping at ``time``. Every live track is predicted by a copy of its filter (the
+        tracks themselves are left as they are: the next ping predicts over the whole gap);
+        its newest points, and its older ones now out of view, are moved on with its
+        velocity and widened as memory is: radius r + min(2σ_n·``track_widen_time``, r)
+        + min(2σ_max, ``max_obstacle_speed``) × age, σ from the predicted covariance."""
+        cfg = self.config
+        pts, vel, widen, rank = [], [], [], []
+        for tr in self.tracker.tracks:
+            if time - tr.last_seen > cfg.track_memory_time:
+                continue  # would die at this ping
+            kf = copy.deepcopy(tr.kf)
+            kf.predict(time - tr.time)
+            sigma = math.sqrt(float(np.linalg.eigvalsh(kf.P)[-1]))
+            speed = min(WIDEN_SIGMAS * sigma, cfg.max_obstacle_speed)
+            for i, cloud in enumerate(reversed(tr.clouds)):
+                age = time - cloud.time
+                if age > cfg.track_memory_time:
+                    continue
+                world = cloud.points + kf.v * age
+                keep = np.ones(len(world), dtype=bool)
+                if i:  # older clouds: only what the newest one cannot stand for
+                    keep = ~self.sonar.in_field_of_view(position, psi, theta, world)
+                m = int(keep.sum())
+                if not m:
+                    continue
+                sig_n = kf.std_along(cloud.surface_normals()[keep])
+                pts.append(world[keep])
+                rank.append(i)
+                vel.append(np.broadcast_to(kf.v, (m, 3)))
+                widen.append(
+                    np.minimum(WIDEN_SIGMAS * sig_n * cfg.track_widen_time, self.safety_radius)
+                    + speed * age
+                )
+        if pts:
+            p, v, w = np.vstack(pts), np.vstack(vel), np.concatenate(widen)
+            old = np.concatenate([np.full(len(a), i > 0) for i, a in zip(rank, pts, strict=True)])
+            _, first = np.unique(np.floor(p[old] / MEMORY_VOXEL), axis=0, return_index=True)
+            keep = np.concatenate([np.flatnonzero(~old), np.flatnonzero(old)[first]])
+            p, v, w = p[keep], v[keep], w[keep]  # newest points all kept, older ones thinned
+        else:
+            p, v, w = np.empty((0, 3)), np.empty((0, 3)), np.empty(0)
+        age = 0.0 if self._last_time is None else float(time) - self._last_time
+        summary = v[np.argmin(np.linalg.norm(p - position, axis=1))] if len(p) else np.zeros(3)
+        return Perceived(
+            points=p,
+            velocities=v,
+            radii=self.safety_radius + w,
+            velocity=summary,
+            status=f"coasted: {len(self.tracker.tracks)} tracks predicted {age:.3g} s",
+            details={
+                "data_age": age,
+                "coasted_points": len(p),
+                "max_widening": float(w.max()) if len(w) else 0.0,
+            },
         )
 
     def _memory(
