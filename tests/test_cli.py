@@ -13,8 +13,9 @@ MINIMAL = 'name = "tiny"\nmax_time = 60.0\nobstacles = []\n'
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evade3d.cli", *args], capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "evade3d.cli", *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def test_version():
@@ -30,8 +31,15 @@ def test_run_writes_outputs_and_table(tmp_path, capsys):
     assert code == 0
     for s in (3, 4):
         d = tmp_path / "o" / "tiny" / f"seed-{s}"
-        for f in ("summary.json", "trajectory.csv", "points.csv", "scenario.toml",
-                  "top_view.png", "view_3d.png", "state.png"):
+        for f in (
+            "summary.json",
+            "trajectory.csv",
+            "points.csv",
+            "scenario.toml",
+            "top_view.png",
+            "view_3d.png",
+            "state.png",
+        ):
             assert (d / f).is_file(), f
         assert json.loads((d / "summary.json").read_text())["seed"] == s
     assert "tiny" in out and "goal" in out and "min_clearance" in out
@@ -68,15 +76,18 @@ BAD = {
     "unknown key": (MINIMAL + "[vehicle]\nmax_sped = 3.0\n", "max_sped"),
     "wrong type": (MINIMAL + '[sonar]\nrange = "far"\n', "sonar.range"),
     "negative radius": (
-        'name = "x"\n[[obstacles]]\nshape = "sphere"\ncenter = [0.0, 300.0, 10.0]\n'
-        "radius = -1.0\n", "radius"),
+        'name = "x"\n[[obstacles]]\nshape = "sphere"\ncenter = [0.0, 300.0, 10.0]\nradius = -1.0\n',
+        "radius",
+    ),
     "dt": (MINIMAL + "dt = 0.0\n", "dt"),
     "speeds": (MINIMAL + "[vehicle]\nmin_speed = 20.0\n", "min_speed"),
     "detection": (MINIMAL + "[sonar]\ndetection_rate = 1.5\n", "detection_rate"),
     "nan": (MINIMAL + "[goal]\ntolerance = nan\n", "goal.tolerance"),
     "vector length": (MINIMAL + "[goal]\nposition = [1.0, 2.0]\n", "goal.position"),
     "unknown shape": (
-        'name = "x"\n[[obstacles]]\nshape = "cone"\ncenter = [0.0, 300.0, 10.0]\n', "cone"),
+        'name = "x"\n[[obstacles]]\nshape = "cone"\ncenter = [0.0, 300.0, 10.0]\n',
+        "cone",
+    ),
 }
 
 
@@ -107,10 +118,23 @@ def test_demo_runs_the_three_paper_scenarios_with_figures(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     for n in (1, 2, 3):
-        d = tmp_path / f"paper-{n}" / "seed-0"
-        assert all((d / f).stat().st_size > 10_000 for f in
-                   ("top_view.png", "view_3d.png", "state.png"))
-        assert f"paper-{n}" in out
+        for name in (f"paper-{n}", f"paper-{n}-as-written"):
+            d = tmp_path / name / "seed-0"
+            assert all(
+                (d / f).stat().st_size > 10_000
+                for f in ("top_view.png", "view_3d.png", "state.png")
+            )
+            assert name in out
+        written = (tmp_path / f"paper-{n}-as-written" / "seed-0" / "scenario.toml").read_text()
+        assert 'method = "paper"' in written and 'perception = "paper"' in written
+
+
+def test_explain_draws_the_candidate_grid_of_telling_steps(tmp_path):
+    sc = SCENARIO_DIR / "crossing-sphere.toml"
+    main(["run", str(sc), "--no-figures", "--explain", "--out", str(tmp_path)])
+    pngs = sorted((tmp_path / "crossing-sphere" / "seed-0").glob("explain-*.png"))
+    assert 1 <= len(pngs) <= 4
+    assert all(p.stat().st_size > 10_000 for p in pngs)
 
 
 def test_defaults_prints_a_valid_scenario_with_paper_values(tmp_path, capsys):

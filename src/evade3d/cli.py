@@ -41,14 +41,24 @@ def _seeds(base: int, count: int) -> list[int]:
     return [base + i for i in range(count)]
 
 
+def _as_written(sc):
+    """The scenario flown with the paper's method and perception (Secs. 4-6 as written)."""
+    ctl = sc.controller.model_copy(update={"method": "paper", "perception": "paper"})
+    return sc.model_copy(update={"name": f"{sc.name}-as-written", "controller": ctl})
+
+
 def _run(
-    paths: list[Path], seed: int | None, seeds: int, out: Path, figures: bool, mcap: bool = False
+    scenarios: list,
+    seed: int | None,
+    seeds: int,
+    out: Path,
+    figures: bool,
+    mcap: bool = False,
+    explain: bool = False,
 ) -> int:
     from evade3d.results import write_episode
-    from evade3d.scenario import load_scenario
     from evade3d.sim import simulate
 
-    scenarios = [load_scenario(p) for p in paths]  # validate all before running any
     if mcap:
         from evade3d.interop.mcap_export import require_foxglove, write_mcap
 
@@ -56,7 +66,7 @@ def _run(
     rows, failed = [], False
     for sc in scenarios:
         for s in _seeds(sc.seed if seed is None else seed, seeds):
-            ep = simulate(sc, seed=s)
+            ep = simulate(sc, seed=s, explain=explain)
             run_dir = out / sc.name / f"seed-{s}"
             write_episode(ep, run_dir)
             if mcap:
@@ -65,6 +75,10 @@ def _run(
                 from evade3d.plots import save_figures
 
                 save_figures(ep, run_dir)
+            if explain:
+                from evade3d.plots import save_explained
+
+                save_explained(ep, run_dir)
             sm = ep.summary()
             failed |= not (ep.reached_goal and not ep.collided)
             rows.append(sm)
@@ -121,11 +135,19 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", type=Path, default=Path(default_out), help="output folder")
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
         p.add_argument("--mcap", action="store_true", help="also write run.mcap for Foxglove")
+        p.add_argument(
+            "--explain",
+            action="store_true",
+            help="also draw the candidate grid at telling steps (explain-K.png; evade3d method)",
+        )
 
     run = sub.add_parser("run", help="simulate scenario files")
     run.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.toml")
     add_run_options(run, "runs")
-    demo = sub.add_parser("demo", help="run the paper's three scenarios, with figures")
+    demo = sub.add_parser(
+        "demo",
+        help="run the paper's three scenarios with the default method and as written, with figures",
+    )
     add_run_options(demo, "runs/demo")
     check = sub.add_parser("check", help="validate scenario files only")
     check.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.toml")
@@ -157,12 +179,16 @@ def main(argv: list[str] | None = None) -> int:
             return _check(args.scenarios)
         if args.command == "defaults":
             return _defaults()
-        paths = (
-            args.scenarios
-            if args.command == "run"
-            else [bundled_scenario(n) for n in PAPER_SCENARIOS]
+        from evade3d.scenario import load_scenario
+
+        if args.command == "run":
+            scenarios = [load_scenario(p) for p in args.scenarios]  # all valid before any runs
+        else:
+            paper = [load_scenario(bundled_scenario(n)) for n in PAPER_SCENARIOS]
+            scenarios = [v for sc in paper for v in (sc, _as_written(sc))]
+        status = _run(
+            scenarios, args.seed, args.seeds, args.out, not args.no_figures, args.mcap, args.explain
         )
-        status = _run(paths, args.seed, args.seeds, args.out, not args.no_figures, args.mcap)
         # demo shows the runs, whatever their outcome; run reports pass/fail
         return EXIT_OK if args.command == "demo" else status
     except (UsageError, Evade3dError) as exc:

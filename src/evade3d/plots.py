@@ -214,3 +214,20 @@ def plot_candidate_grid(grid: dict, title: str = "", fig: Figure | None = None) 
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def save_explained(ep: Episode, out_dir: str | Path, dpi: int = 100) -> list[Path]:
+    """explain-K.png for each step K the run kept a candidate grid of (``explain=True``)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for k, grid in sorted(ep.explained.items()):
+        title = (
+            f"{ep.scenario.name}, seed {ep.seed}, step {k} (t = {ep.time[k]:.0f} s): {ep.branch[k]}"
+        )
+        fig = plot_candidate_grid(grid, title)
+        path = out / f"explain-{k}.png"
+        fig.savefig(path, dpi=dpi)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -60,6 +60,7 @@ class Episode:
     points_velocity: FloatArray = field(default_factory=lambda: np.empty((0, 3)))
     points_updates: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     ping_missing: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    explained: dict = field(default_factory=dict)  # step -> candidate grid (explain=True)
 
     @property
     def steps(self) -> int:
@@ -237,11 +238,13 @@ def transition(
     return StepResult(q_next, clearance, collided, reached)
 
 
-def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
+def simulate(scenario: ScenarioConfig, seed: int | None = None, explain: bool = False) -> Episode:
     """Run the scenario in closed loop from its start until goal, collision or max_time.
 
     seed : root of the run's randomness (defaults to the scenario's ``seed``); the sonar
     and the process noise draw from two generators spawned from ``SeedSequence(seed)``.
+    explain : keep the candidate grid of a few telling steps (``Episode.explained``),
+    for methods that report one (``evade3d``); the run itself is unchanged.
     """
     seed = scenario.seed if seed is None else int(seed)
     sonar_rng, process_rng = random_streams(seed)
@@ -258,6 +261,8 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
     evader = Evader(veh, scenario.controller, scenario.dt, scenario.goal.designated_depth)
     if isinstance(evader.perception, SonarAware):
         evader.perception.use_sonar(scenario.sonar)
+    evader.explain = explain
+    grids: dict[int, dict] = {}
     limits = VehicleLimits.from_config(veh)
     dt = scenario.dt
     goal = params.goal
@@ -292,6 +297,8 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
             ping = Ping(np.empty((0, 3)), *(np.empty(0, dtype=np.int64),) * 2, np.empty(0))
         tic = wallclock.perf_counter()
         cmd, rec = evader.step(t, q, v, None if missing[k] else ping.points, goal)
+        if "grid" in rec.details and rec.branch != "goal":
+            grids[k] = rec.details["grid"]
         step_ms[k] = (wallclock.perf_counter() - tic) * 1e3
         moved = transition(q, cmd, t, process_rng, params)  # Eqs. (4), (28)
         q_next = moved.position
@@ -354,4 +361,17 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None) -> Episode:
         points_velocity=np.concatenate(pts_vel) if pts else np.empty((0, 3)),
         points_updates=np.concatenate(pts_upd) if pts else np.empty(0, dtype=np.int64),
         ping_missing=missing[:k].copy(),
+        explained=_telling_steps(grids, branch[:k].astype(str), clearance[:k]),
     )
+
+
+def _telling_steps(grids: dict[int, dict], branch: np.ndarray, clearance: FloatArray) -> dict:
+    """The grids of the first and last avoiding steps, the first fallback and the
+    step of least clearance (those that have a grid)."""
+    if not grids:
+        return {}
+    steps = sorted(grids)
+    fallback = [k for k in steps if branch[k] == "fallback"]
+    tight = min(steps, key=lambda k: clearance[k])
+    keep = sorted({steps[0], steps[-1], tight, *fallback[:1]})
+    return {k: grids[k] for k in keep}
