@@ -76,6 +76,12 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
     "controller.icp_max_iterations": ("", "ICP iterations at most"),
     "controller.icp_tolerance": ("m", "ICP stops when the transform changes less"),
     "controller.max_obstacle_speed": ("m/s", "faster estimates are rejected (Eq. 10)"),
+    "controller.min_depth": (
+        "m",
+        "the sea surface (z of the shallowest allowed position); the evade3d method never "
+        "chooses a command that ends the step above it (the paper's method has no surface); "
+        "omit for no floor",
+    ),
     "controller.track_registration": ("", "perception = tracked: how a track is registered"),
     "controller.track_memory_time": ("s", "T: points out of view are kept, unseen tracks live"),
     "controller.track_accel_std": ("m/s²", "process noise of the constant-velocity filter"),

@@ -94,6 +94,7 @@ class Episode:
             "time_to_goal": self.time_to_goal,
             "steps": self.steps,
             "path_length": self.path_length,
+            "shallowest_depth": float(self.positions[:, 2].min()),  # m, z (< 0: out of water)
             "limit_violations": int(self.limit_violation_count.sum()),
             "branches": branches,
             **self.side_flips(),

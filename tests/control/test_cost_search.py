@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -163,3 +165,24 @@ def test_representatives_cover_every_point():
     for i in range(0, 3000, 37):
         same = np.all(np.isclose(v, vel[i], atol=0.051), axis=1)
         assert np.any(np.linalg.norm(c[same] - pts[i], axis=1) + radii[i] <= r[same] + 1e-9)
+
+
+def test_never_chooses_a_command_that_leaves_the_water():
+    # near the surface, with a wall ahead that is open only above the surface
+    q = np.array([0.0, 50.0, 3.0])
+    a = np.arange(-60.0, 61.0, 3.0)
+    xx, zz = np.meshgrid(a, np.arange(0.0, 80.0, 3.0))
+    wall = np.column_stack([xx.ravel(), np.full(xx.size, 90.0), zz.ravel()])
+    v = np.array([0.0, 8.0, 0.0])
+    s = situation(v, wall, np.zeros(3))
+    s = dataclasses.replace(
+        s,
+        position=q,
+        checker=LemmaChecker(q, wall, s.point_velocities, s.point_radii, s.horizon, 100),
+    )
+    d = CostSearch()(s)
+    assert q[2] + d.command[2] * s.dt >= 0.0
+    free = CostSearch()(
+        dataclasses.replace(s, config=s.config.model_copy(update={"min_depth": None}))
+    )
+    assert q[2] + free.command[2] * s.dt < 0.0  # without the floor it would climb out

@@ -149,8 +149,15 @@ def test_shuffling_and_translating_do_not_change_the_command(seed):
     base, _ = Evader(veh, cfg).step(0.0, q, v, pts, goal)
     shuffled, _ = Evader(veh, cfg).step(0.0, q, v, rng.permutation(pts), goal)
     np.testing.assert_allclose(shuffled, base, atol=1e-9)
-    shift = rng.uniform(-1000, 1000, size=3)
+    # horizontally: the sea surface (min_depth) is an absolute depth, so a vertical
+    # shift may rightly change the command; without a floor any shift must not
+    shift = rng.uniform(-1000, 1000, size=3) * [1.0, 1.0, 0.0]
     moved, _ = Evader(veh, cfg).step(0.0, q + shift, v, pts + shift, goal + shift)
+    np.testing.assert_allclose(moved, base, atol=1e-6)
+    free = cfg.model_copy(update={"min_depth": None})
+    base, _ = Evader(veh, free).step(0.0, q, v, pts, goal)
+    shift = rng.uniform(-1000, 1000, size=3)
+    moved, _ = Evader(veh, free).step(0.0, q + shift, v, pts + shift, goal + shift)
     np.testing.assert_allclose(moved, base, atol=1e-6)
 
 

@@ -25,7 +25,9 @@ Cost terms (weights in :class:`CostWeights`):
 - ``depth``: moving away from the designated depth (Sec. 5.3), when one is set;
 - ``side``: passing on the other side than at the previous avoiding step (hysteresis).
 
-Ties keep the candidate order of Algorithms 1-2 (right before left).
+A candidate that would end the step above ``min_depth`` (the sea surface, z = 0 by
+default) is never taken while another exists. Ties keep the candidate order of
+Algorithms 1-2 (right before left).
 """
 
 from __future__ import annotations
@@ -199,6 +201,8 @@ class CostSearch:
     def __call__(self, s: Situation) -> Decision:
         vel, yaw_off, pitch_off = self.candidates(s)
         safe = s.checker.safe_mask(vel)  # Lemma 1 for every candidate
+        wet = self._below_surface(s, vel)
+        safe &= wet
         # with safe candidates only their margins matter: evaluate those alone; without,
         # the ranking decides where the vehicle goes, so use a four times finer cloud
         rows = np.flatnonzero(safe) if safe.any() else np.arange(len(vel))
@@ -221,7 +225,14 @@ class CostSearch:
         else:  # least intrusion in the next steps, then the most time, then the cost
             t_rank = np.round(np.minimum(ttc, s.horizon), 6)
             order = np.lexsort(
-                (np.arange(len(vel)), cost, -np.round(margin, 6), -t_rank, np.round(intrusion, 3))
+                (
+                    np.arange(len(vel)),
+                    cost,
+                    -np.round(margin, 6),
+                    -t_rank,
+                    np.round(intrusion, 3),
+                    ~wet,
+                )
             )
             branch = "fallback"
         best, runner = int(order[0]), int(order[1]) if len(order) > 1 else int(order[0])
@@ -259,6 +270,16 @@ class CostSearch:
             }
         count = 0 if safe[best] else int(s.checker.counts(vel[best : best + 1])[0])
         return Decision(vel[best], branch, count, len(vel), details)
+
+    @staticmethod
+    def _below_surface(s: Situation, vel: FloatArray) -> np.ndarray:
+        """Candidates that end the step at or below ``min_depth`` (z down). If the vehicle
+        is already above it, those that descend the most are kept as well."""
+        floor = s.config.min_depth
+        if floor is None:
+            return np.ones(len(vel), dtype=bool)
+        ok = s.position[2] + vel[:, 2] * s.dt >= floor
+        return ok | (vel[:, 2] >= vel[:, 2].max() - 1e-9) if not ok.any() else ok
 
     def _terms(
         self,
