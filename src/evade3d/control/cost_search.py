@@ -236,9 +236,11 @@ class CostSearch:
             )
             branch = "fallback"
         best, runner = int(order[0]), int(order[1]) if len(order) > 1 else int(order[0])
-        side = int(terms["_side"][best]) if "_side" in terms else 0
-        avoiding = branch != "goal"
-        self._side = side if avoiding and side != 0 else (0 if not avoiding else self._side)
+        side = int(terms["_side"][best])
+        if branch == "goal":
+            self._side = 0  # not avoiding: forget the side
+        elif side != 0:
+            self._side = side  # avoiding: keep passing on this side
 
         def explain(i: int) -> dict:
             return {

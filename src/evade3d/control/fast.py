@@ -49,18 +49,7 @@ class FastChecker(LemmaChecker):
     """The reference's decisions with octree pruning and early exit (see the module doc)."""
 
     name = "fast"
-
-    def __init__(
-        self,
-        position: FloatArray,
-        points: FloatArray,
-        point_velocities: FloatArray,
-        radii: FloatArray,
-        horizon: float,
-        max_count: int,
-    ) -> None:
-        super().__init__(position, points, point_velocities, radii, horizon, max_count)
-        self._tree: _Octree | None = None
+    _tree: _Octree | None = None  # built on first use, once per step
 
     def counts(self, candidates: FloatArray) -> np.ndarray:
         """col() of Algorithm 4 for each candidate (capped at maxColNum + 1)."""
