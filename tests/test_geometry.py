@@ -8,6 +8,7 @@ from evade3d.geometry import (
     rot_yaw,
     rot_yaw_pitch,
     segment_point_distance,
+    unique_rows,
     yaw_pitch,
 )
 
@@ -85,3 +86,30 @@ def test_many_segments_shape():
     a = rng.normal(size=(4, 3))
     d = segment_point_distance(a, a + 1, rng.normal(size=(6, 3)))
     assert d.shape == (4, 6)
+
+
+@pytest.mark.parametrize(
+    "rows",
+    [
+        np.random.default_rng(0).integers(-5, 5, (1000, 4)),
+        np.random.default_rng(1).integers(0, 3, (50, 3)),
+        np.round(np.random.default_rng(2).normal(size=(500, 3)), 1),  # float rows
+        np.array([[2**40, -(2**40), 5], [0, 0, 0], [2**40, -(2**40), 5]]),  # too wide to pack
+        np.array([[0.0, -0.0], [-0.0, 0.0]]),  # signed zeros are one row
+    ],
+)
+def test_unique_rows_is_numpys_unique_along_rows(rows):
+    u, first, inverse, counts = np.unique(
+        rows, axis=0, return_index=True, return_inverse=True, return_counts=True
+    )
+    f, inv, c = unique_rows(rows)
+    np.testing.assert_array_equal(rows[f], u)
+    np.testing.assert_array_equal(f, first)
+    np.testing.assert_array_equal(inv, inverse.ravel())
+    np.testing.assert_array_equal(c, counts)
+
+
+def test_unique_rows_of_nothing_and_of_a_vector():
+    assert all(len(x) == 0 for x in unique_rows(np.zeros((0, 3), dtype=np.int64)))
+    with pytest.raises(ValueError, match="2-D"):
+        unique_rows(np.arange(3))

@@ -81,3 +81,41 @@ def segment_point_distance(a: ArrayLike, b: ArrayLike, points: ArrayLike) -> Flo
     closest = a2[:, None, :] + s[..., None] * d[:, None, :]
     dist = np.linalg.norm(p[None, :, :] - closest, axis=-1)
     return dist[0] if single else dist
+
+
+def unique_rows(rows: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unique(rows, axis=0, return_index=True, return_inverse=True, return_counts=True)``
+    without the slow sort of rows as opaque records: the same rows in the same
+    lexicographic order, the first index of each, each row's group and the counts.
+
+    Integer rows whose span fits 62 bits are packed into one key; others are lexsorted.
+    Returns (first (k,), inverse (n,), counts (k,)); ``rows[first]`` are the unique rows.
+    """
+    a = np.asarray(rows)
+    if a.ndim != 2:
+        raise ValueError(f"unique_rows needs a 2-D array, got shape {a.shape}")
+    n = len(a)
+    if n == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty
+    order = None
+    if a.dtype.kind in "iu":
+        low = a.min(axis=0)
+        span = (a.max(axis=0) - low).astype(np.int64) + 1
+        if float(np.prod(span.astype(float))) < 2.0**62:
+            key = np.zeros(n, dtype=np.int64)
+            for j in range(a.shape[1]):
+                key = key * span[j] + (a[:, j] - low[j]).astype(np.int64)
+            order = np.argsort(key, kind="stable")
+            sorted_key = key[order]
+            new = np.r_[True, sorted_key[1:] != sorted_key[:-1]]
+    if order is None:
+        order = np.lexsort(a.T[::-1])
+        s = a[order]
+        new = np.r_[True, np.any(s[1:] != s[:-1], axis=1)]
+    starts = np.flatnonzero(new)
+    group_sorted = np.cumsum(new) - 1
+    inverse = np.empty(n, dtype=np.int64)
+    inverse[order] = group_sorted
+    counts = np.diff(np.r_[starts, n])
+    return order[starts], inverse, counts

@@ -39,7 +39,7 @@ import numpy as np
 from evade3d.control.goal import goal_command
 from evade3d.control.search import build_candidates, speeds, yaw_offsets
 from evade3d.control.situation import Decision, Situation
-from evade3d.geometry import FloatArray, rot_yaw_pitch
+from evade3d.geometry import FloatArray, rot_yaw_pitch, unique_rows
 
 _CHUNK_ELEMENTS = 32_768  # candidate-point pairs per numpy batch: small enough for the cache
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
@@ -85,32 +85,6 @@ def conflict_times(
         return ttc, margin, intrusion
     p = points - position
     pp = np.einsum("nk,nk->n", p, p)
-    p_vo = np.einsum("nk,nk->n", p, velocities)
-    vo_vo = np.einsum("nk,nk->n", velocities, velocities)
-    r2 = radii * radii
-    outside = pp > r2
-    step = max(1, _CHUNK_ELEMENTS // n)
-    for lo in range(0, m, step):
-        c = candidates[lo : lo + step]
-        # w = c − v_O per pair, through two matrix products instead of (b, n, 3) arrays
-        pw = c @ p.T - p_vo  # p·w
-        ww = np.einsum("bk,bk->b", c, c)[:, None] - 2.0 * (c @ velocities.T) + vo_vo  # w·w
-        ww = np.maximum(ww, 0.0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            free = np.where(ww > 0, pw / ww, 0.0)
-            tau = np.clip(free, 0.0, horizon)
-            d2 = np.maximum(pp - 2 * tau * pw + tau * tau * ww, 0.0)
-            disc = pw * pw - ww * (pp - r2)
-            enter = (pw - np.sqrt(np.maximum(disc, 0.0))) / ww
-            tau_s = np.clip(free, 0.0, escape_time)
-            d2_s = np.maximum(pp - 2 * tau_s * pw + tau_s * tau_s * ww, 0.0)
-        hits = outside & (disc >= 0) & (pw > 0) & (ww > 0) & (enter <= horizon)
-        ttc[lo : lo + step] = np.where(hits, enter, np.inf).min(axis=1)
-        margin[lo : lo + step] = (np.sqrt(d2) - radii).min(axis=1)
-        intrusion[lo : lo + step] = np.maximum(radii - np.sqrt(d2_s), 0.0).max(axis=1)
-    return ttc, margin, intrusion
-    p = points - position
-    pp = np.einsum("nk,nk->n", p, p)
     r2 = radii * radii
     step = max(1, _CHUNK_ELEMENTS // n)
     for lo in range(0, m, step):
@@ -148,11 +122,10 @@ def representatives(
     vkey = np.round(velocities / 0.1).astype(np.int64)
     while True:
         key = np.column_stack([np.floor(points / side).astype(np.int64), vkey])
-        _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        _, inverse, counts = unique_rows(key)
         if len(counts) <= max_points:
             break
         side *= 2.0
-    inverse = inverse.ravel()
     k = len(counts)
     centre = np.zeros((k, 3))
     mean_v = np.zeros((k, 3))

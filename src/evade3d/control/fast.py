@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evade3d.control.safety import LemmaChecker, segment_clearance_sq
-from evade3d.geometry import FloatArray
+from evade3d.geometry import FloatArray, unique_rows
 
 _SMALL_PAIRS = 20_000  # candidates × points below which the reference itself is faster
 _PAIR_ELEMENTS = 400_000  # candidate-point pairs tested exactly per numpy batch
@@ -311,9 +311,8 @@ def _velocity_groups(velocities: FloatArray) -> tuple[np.ndarray, FloatArray]:
     v = np.asarray(velocities, dtype=float)
     if v.strides[0] == 0 or bool(np.all(v == v[0])):
         return np.zeros(n, dtype=np.int64), v[:1].copy()
-    uniq, inverse = np.unique(v, axis=0, return_inverse=True)
-    if len(uniq) <= _EXACT_GROUPS:
-        return inverse.ravel().astype(np.int64), uniq
-    q = np.floor(v / _VELOCITY_QUANTUM).astype(np.int64)
-    _, first, inverse = np.unique(q, axis=0, return_index=True, return_inverse=True)
-    return inverse.ravel().astype(np.int64), v[first]
+    first, inverse, _ = unique_rows(v)
+    if len(first) <= _EXACT_GROUPS:
+        return inverse, v[first]
+    first, inverse, _ = unique_rows(np.floor(v / _VELOCITY_QUANTUM).astype(np.int64))
+    return inverse, v[first]

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from evade3d.geometry import FloatArray
+from evade3d.geometry import FloatArray, unique_rows
 
 MAX_POINTS = 65_536  # the bench's largest ping; beyond it the cloud is thinned
 _SEARCH_STEPS = 6  # voxel sizes tried
@@ -87,7 +87,7 @@ def _voxel_keys(points: FloatArray, low: FloatArray, h: float) -> np.ndarray:
 def _voxel_count(points: FloatArray, low: FloatArray, h: float) -> int:
     key = _voxel_keys(points, low, h)
     if key.ndim == 2:
-        return len(np.unique(key, axis=0))
+        return len(unique_rows(key)[0])
     key = np.sort(key)
     return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
@@ -97,8 +97,7 @@ def _voxel_first(points: FloatArray, low: FloatArray, h: float) -> tuple[np.ndar
     row of each point."""
     key = _voxel_keys(points, low, h)
     if key.ndim == 2:
-        _, key = np.unique(key, axis=0, return_inverse=True)
-        key = key.ravel()
+        key = unique_rows(key)[1]
     order = np.argsort(key, kind="stable")
     sorted_key = key[order]
     new = np.r_[True, sorted_key[1:] != sorted_key[:-1]]
