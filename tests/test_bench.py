@@ -15,14 +15,15 @@ def test_bench_quick_writes_records(tmp_path, capsys):
     assert {(r["points"], r["implementation"], r["perception"]) for r in steps} == {
         (n, impl, perc)
         for n in (16, 100)
-        for impl in ("fast", "reference")
+        for impl in ("compiled", "fast", "reference")
         for perc in ("paper", "tracked")  # the default configuration's is measured too
     }
     for r in steps:
         assert r["p50_ms"] > 0 and r["p95_ms"] >= r["p50_ms"]
         assert r["decision_p50_ms"] >= 0 and r["steps"] >= 1
-    fast_100 = next(r for r in steps if r["points"] == 100 and r["implementation"] == "fast")
-    assert fast_100["ratio_reference_over_fast"] > 0
+    for r in steps:  # every checker's speed-up over the literal one, in the same process
+        if r["points"] == 100 and r["implementation"] != "reference":
+            assert r["reference_ratio"] > 0 and r["decision_reference_ratio"] > 0
     scenarios = {r["scenario"]: r for r in records if "scenario" in r}
     assert set(scenarios) == {"paper-1", "paper-2", "paper-3"}
     assert all(r["wall_s"] > 0 and r["paper_matlab_s"] > 0 for r in scenarios.values())

@@ -123,7 +123,7 @@ def time_steps(clouds: list, implementation: str, perception: str, warmup: int) 
 
 
 def peak_memory_mb(clouds: list, perception: str) -> float:
-    """Peak traced allocation of one fast step (after the warm-up ones) over the baseline."""
+    """Peak traced allocation of one default step (after the warm-up ones) over the baseline."""
     import tracemalloc
 
     import numpy as np
@@ -131,7 +131,7 @@ def peak_memory_mb(clouds: list, perception: str) -> float:
     from evade3d.config import ControllerConfig, VehicleConfig
     from evade3d.control.controller import Evader
 
-    evader = Evader(VehicleConfig(), ControllerConfig(implementation="fast", perception=perception))
+    evader = Evader(VehicleConfig(), ControllerConfig(perception=perception))
     q, v, g = np.array(POSITION), np.array(VELOCITY), np.array(GOAL)
     for k, cloud in enumerate(clouds[:-1]):
         evader.step(float(k), q, v, cloud, g)
@@ -245,8 +245,9 @@ def run(args: argparse.Namespace) -> int:
         for perception in perceptions:
             _bench_size(records, clouds, rays, mean_points, perception, repeats, warmup, args)
     _say()
+    impls = implementations()
     for perception in perceptions[:1] if args.quick else perceptions:
-        for impl in ("fast",) if args.quick else ("fast", "reference"):
+        for impl in impls[:1] if args.quick else impls:
             for row in scenario_walls(impl, perception):
                 records.append(row)
                 _say(
@@ -277,14 +278,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _bench_size(records, clouds, rays, mean_points, perception, repeats, warmup, args) -> None:
-    """Time one size with one perception, both checkers; append records, print rows."""
+def implementations() -> list[str]:
+    """Every checker, the default configuration's first and the literal reference last."""
+    from evade3d.config import ControllerConfig
     from evade3d.control.controller import CHECKERS
 
+    default = ControllerConfig().implementation
+    rest = [i for i in CHECKERS if i not in (default, "reference")]
+    return [default, *rest, "reference"]
+
+
+def _bench_size(records, clouds, rays, mean_points, perception, repeats, warmup, args) -> None:
+    """Time one size with one perception, every checker; append records, print rows."""
     by_impl = {}
-    for impl in ("fast", "reference"):
-        if impl not in CHECKERS:
-            continue
+    for impl in implementations():
         reps = repeats
         if impl == "reference" and rays > 4096:
             if args.quick and rays > 16_384:
@@ -300,15 +307,13 @@ def _bench_size(records, clouds, rays, mean_points, perception, repeats, warmup,
         }
         by_impl[impl] = row
         records.append(row)
-    ratio = None
-    if "reference" in by_impl:
-        ratio = by_impl["reference"]["p50_ms"] / by_impl["fast"]["p50_ms"]
-        by_impl["fast"]["ratio_reference_over_fast"] = ratio
-        by_impl["fast"]["decision_ratio"] = (
-            by_impl["reference"]["decision_p50_ms"] / by_impl["fast"]["decision_p50_ms"]
-        )
+    ref = by_impl.get("reference")
     for impl, row in by_impl.items():
-        r = f"{ratio:6.1f}" if impl == "fast" and ratio else " " * 6
+        if ref is not None and impl != "reference":  # the speed-up over the literal checker
+            row["reference_ratio"] = ref["p50_ms"] / row["p50_ms"]
+            row["decision_reference_ratio"] = ref["decision_p50_ms"] / row["decision_p50_ms"]
+    for impl, row in by_impl.items():
+        r = f"{row['reference_ratio']:6.1f}" if "reference_ratio" in row else " " * 6
         _say(
             f"{rays:>7} {mean_points:>7.0f} {perception:<10} {impl:<10} {row['p50_ms']:>9.2f} "
             f"{row['p95_ms']:>9.2f} {row['perception_p50_ms']:>9.2f} "

@@ -87,7 +87,7 @@ class ControllerConfig(Model):
 
     method: Literal["paper", "evade3d", "none", "apf", "vo", "dwa"] = "evade3d"  # METHODS
     perception: Literal["paper", "tracked"] = "tracked"  # obstacle motion (perception/)
-    implementation: Literal["reference", "fast"] = "fast"  # Lemma 1 checker (safety.py, fast.py)
+    implementation: Literal["reference", "fast", "compiled"] = "compiled"  # Lemma 1 checker
     horizon_steps: PositiveInt = 80  # k_p
     grid: PositiveInt = 10  # N
     max_collision_count: Annotated[int, Strict(), Field(ge=0)] = 100  # maxColNum

@@ -67,7 +67,10 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
         "",
         "obstacle motion estimate: the paper's whole-cloud ICP or tracks",
     ),
-    "controller.implementation": ("", "Lemma 1 checker: the literal reference or the fast one"),
+    "controller.implementation": (
+        "",
+        "Lemma 1 checker: the literal reference, the numpy octree (fast) or its compiled twin",
+    ),
     "controller.horizon_steps": ("steps", "k_p, the prediction horizon of Lemma 1"),
     "controller.grid": ("", "N, candidate speeds and angles per search (Alg. 1-2)"),
     "controller.max_collision_count": ("", "maxColNum, the cap on col() (Alg. 4)"),

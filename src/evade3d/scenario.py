@@ -174,8 +174,7 @@ def dump_scenario(cfg: ScenarioConfig) -> str:
     holds bit for bit.
     """
     text = tomli_w.dumps(_to_toml(cfg.model_dump(mode="python")))
-    return _NUMBER_ARRAY.sub(lambda m: "[" + " ".join(m.group(1).split()).rstrip(",") + "]",
-                             text)
+    return _NUMBER_ARRAY.sub(lambda m: "[" + " ".join(m.group(1).split()).rstrip(",") + "]", text)
 
 
 # tomli_w writes one array item per line; vectors of numbers read better on one line.

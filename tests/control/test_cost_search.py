@@ -44,14 +44,17 @@ def situation(v, pts, vo, radius=10.0, horizon=80.0, goal=GOAL, cfg=CFG):
     )
 
 
-def test_conflict_times_match_a_sampled_oracle():
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_conflict_times_match_a_sampled_oracle(compiled):
     rng = np.random.default_rng(0)
     for _ in range(20):
         pts = Q + rng.uniform(-100, 100, size=(30, 3))
         vo = rng.normal(size=(30, 3)) * 2
         cands = rng.normal(size=(10, 3)) * 5
         radii = rng.uniform(3, 12, size=30)
-        ttc, margin, intrusion = conflict_times(Q, cands, pts, vo, radii, 60.0, 3.0)
+        ttc, margin, intrusion = conflict_times(
+            Q, cands, pts, vo, radii, 60.0, 3.0, compiled=compiled
+        )
         t = np.linspace(0, 60.0, 60001)
         for i, c in enumerate(cands):
             rel = (pts - Q)[:, None, :] - (c - vo)[:, None, :] * t[None, :, None]
@@ -165,6 +168,16 @@ def test_representatives_cover_every_point():
     for i in range(0, 3000, 37):
         same = np.all(np.isclose(v, vel[i], atol=0.051), axis=1)
         assert np.any(np.linalg.norm(c[same] - pts[i], axis=1) + radii[i] <= r[same] + 1e-9)
+
+
+def test_representatives_of_points_that_all_move_differently_are_bounded():
+    # every point its own velocity: more velocity bins than stand-ins (a hang, once)
+    rng = np.random.default_rng(6)
+    pts = rng.uniform(-100, 100, size=(2000, 3))
+    vel = rng.normal(size=(2000, 3)) * 3.0
+    c, v, r = representatives(pts, vel, np.full(2000, 10.0), max_points=100)
+    assert 0 < len(c) <= 100
+    assert np.all(r >= 10.0)
 
 
 def test_never_chooses_a_command_that_leaves_the_water():

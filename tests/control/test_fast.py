@@ -1,11 +1,14 @@
-"""The fast checker decides exactly as the literal reference; thinning is conservative."""
+"""The fast and compiled checkers decide exactly as the literal reference; thinning is
+conservative."""
 
 import numpy as np
 import pytest
 
 from evade3d.config import BoxConfig, ControllerConfig, SonarConfig, SphereConfig, VehicleConfig
 from evade3d.control import paper
+from evade3d.control.compiled import CompiledChecker
 from evade3d.control.controller import CHECKERS, Evader
+from evade3d.control.cost_search import CostSearch
 from evade3d.control.fast import FastChecker
 from evade3d.control.limits import VehicleLimits, speed_window
 from evade3d.control.safety import LemmaChecker
@@ -17,6 +20,7 @@ from evade3d.sonar import Sonar
 from evade3d.world import World
 
 PROBLEMS = 1000
+EXACT = pytest.mark.parametrize("checker", [FastChecker, CompiledChecker], ids=["fast", "compiled"])
 
 
 def _cloud(rng, q, heading, n):
@@ -104,19 +108,20 @@ def _situation(problem, checker_type, dt=1.0):
     )
 
 
-def test_fast_is_the_default_and_registered():
-    assert CHECKERS["fast"] is FastChecker
-    assert ControllerConfig().implementation == "fast"
-    assert Evader().checker_type is FastChecker
+def test_compiled_is_the_default_and_every_checker_is_registered():
+    assert CHECKERS["fast"] is FastChecker and CHECKERS["compiled"] is CompiledChecker
+    assert ControllerConfig().implementation == "compiled"
+    assert Evader().checker_type is CompiledChecker
 
 
-def test_fast_decides_as_reference_on_random_problems():
+@EXACT
+def test_fast_decides_as_reference_on_random_problems(checker):
     rng = np.random.default_rng(20220815)
     branches = {}
     for i in range(PROBLEMS):
         problem = _problem(rng, i)
         ref = paper.decide(_situation(problem, LemmaChecker))
-        fast = paper.decide(_situation(problem, FastChecker))
+        fast = paper.decide(_situation(problem, checker))
         assert np.array_equal(fast.command, ref.command), i
         assert (fast.branch, fast.collision_count, fast.candidates_checked) == (
             ref.branch,
@@ -129,13 +134,14 @@ def test_fast_decides_as_reference_on_random_problems():
     assert branches.get("fallback", 0) >= 30
 
 
-def test_counts_match_reference_on_every_candidate():
+@EXACT
+def test_counts_match_reference_on_every_candidate(checker):
     rng = np.random.default_rng(7)
     for i in range(150):
         problem = _problem(rng, i)
         s = _situation(problem, LemmaChecker)
         cands = algorithm2_candidates(s.psi, s.theta, s.window, s.turn_limit, s.config.grid)
-        fast = _situation(problem, FastChecker).checker
+        fast = _situation(problem, checker).checker
         np.testing.assert_array_equal(
             fast.counts(cands.velocities), s.checker.counts(cands.velocities)
         )
@@ -145,7 +151,8 @@ def test_counts_match_reference_on_every_candidate():
         )
 
 
-def test_borderline_points_are_decided_bit_for_bit_alike():
+@EXACT
+def test_borderline_points_are_decided_bit_for_bit_alike(checker):
     # points placed at distance r (to rounding) from candidate segments
     rng = np.random.default_rng(3)
     r, horizon = 10.0, 80.0
@@ -162,7 +169,7 @@ def test_borderline_points_are_decided_bit_for_bit_alike():
     vel = np.zeros_like(pts)
     radii = np.full(len(pts), r)
     ref = LemmaChecker(q, pts, vel, radii, horizon, 1000)
-    fast = FastChecker(q, pts, vel, radii, horizon, 1000)
+    fast = checker(q, pts, vel, radii, horizon, 1000)
     np.testing.assert_array_equal(fast.counts(cands), ref.counts(cands))
     assert fast.first_safe(cands) == ref.first_safe(cands)
 
@@ -171,7 +178,8 @@ def test_borderline_points_are_decided_bit_for_bit_alike():
     "case",
     ["empty", "inside", "zero-displacement", "far", "many-velocities", "max-count-0"],
 )
-def test_edge_cases_match_reference(case):
+@EXACT
+def test_edge_cases_match_reference(case, checker):
     rng = np.random.default_rng(11)
     q = np.zeros(3)
     pts = rng.normal(size=(200, 3)) * 30.0
@@ -192,10 +200,44 @@ def test_edge_cases_match_reference(case):
     else:
         max_count = 0
     ref = LemmaChecker(q, pts, vel, radii, 80.0, max_count)
-    fast = FastChecker(q, pts, vel, radii, 80.0, max_count)
+    fast = checker(q, pts, vel, radii, 80.0, max_count)
     np.testing.assert_array_equal(fast.counts(cands), ref.counts(cands))
     assert fast.first_safe(cands) == ref.first_safe(cands)
     assert fast.first_safe(cands[:0]) is ref.first_safe(cands[:0]) is None
+
+
+def test_compiled_implementation_makes_the_same_evade3d_decisions():
+    # the compiled cost terms equal numpy's to rounding: the same choice on every problem
+    rng = np.random.default_rng(99)
+    for i in range(300):
+        q, v, pts, vel, radii, limits, config, goal = _problem(rng, i)
+        decisions = []
+        for impl, checker in (("fast", FastChecker), ("compiled", CompiledChecker)):
+            cfg = config.model_copy(update={"implementation": impl, "method": "evade3d"})
+            s = _situation((q, v, pts, vel, radii, limits, cfg, goal), checker)
+            decisions.append(CostSearch()(s))
+        a, b = decisions
+        assert np.array_equal(a.command, b.command), i
+        assert a.branch == b.branch and a.collision_count == b.collision_count, i
+        assert a.details["chosen"]["cost"] == pytest.approx(b.details["chosen"]["cost"], rel=1e-9)
+
+
+@EXACT
+def test_dense_clouds_match_reference(checker):
+    # sonar-like clouds of 2,000–6,000 points: the octree paths, several velocity groups
+    rng = np.random.default_rng(5)
+    for i in range(6):
+        q, v, _pts, _vel, _radii, limits, config, goal = _problem(rng, i)
+        n = int(rng.integers(2_000, 6_000))
+        pts = _cloud(rng, q, v / np.linalg.norm(v), n)
+        vel = (rng.normal(size=(4, 3)) * 2.0)[rng.integers(0, 4, size=len(pts))]
+        radii = np.full(len(pts), rng.uniform(2.0, 12.0))
+        problem = (q, v, pts, vel, radii, limits, config, goal)
+        s = _situation(problem, LemmaChecker)
+        cands = algorithm2_candidates(s.psi, s.theta, s.window, s.turn_limit, 4).velocities
+        fast = _situation(problem, checker).checker
+        np.testing.assert_array_equal(fast.counts(cands), s.checker.counts(cands))
+        np.testing.assert_array_equal(fast.safe_mask(cands), s.checker.safe_mask(cands))
 
 
 # -- thinning: the one approximation ------------------------------------------------

@@ -63,8 +63,9 @@ def test_uniform_velocity_equals_per_point_velocity():
 
 
 def test_empty_cloud_is_safe():
-    assert collision_counts(Q, np.ones((3, 3)), np.empty((0, 3)), np.zeros(3), 10, 80, 100)\
-        .tolist() == [0, 0, 0]
+    assert collision_counts(
+        Q, np.ones((3, 3)), np.empty((0, 3)), np.zeros(3), 10, 80, 100
+    ).tolist() == [0, 0, 0]
 
 
 def test_point_inside_the_sphere_fails_every_candidate():
@@ -79,6 +80,7 @@ def test_chunking_does_not_change_counts(n):
     pts = rng.uniform(-100, 100, size=(n, 3))
     cands = rng.normal(size=(120, 3)) * 4
     full = collision_counts(Q, cands, pts, np.zeros(3), 10.0, 80.0, 10**9)
-    each = np.array([collision_counts(Q, c[None], pts, np.zeros(3), 10.0, 80.0, 10**9)[0]
-                     for c in cands])
+    each = np.array(
+        [collision_counts(Q, c[None], pts, np.zeros(3), 10.0, 80.0, 10**9)[0] for c in cands]
+    )
     np.testing.assert_array_equal(full, each)

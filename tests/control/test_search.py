@@ -57,8 +57,10 @@ def test_every_candidate_respects_the_combined_turn_limit():
         psi, theta = rng.uniform(-np.pi, np.pi), rng.uniform(-1.4, 1.4)
         turn = rng.uniform(0.1, 1.5)
         h = heading(psi, theta)
-        for cands in (algorithm1_candidates(psi, theta, W, turn, 6),
-                      algorithm2_candidates(psi, theta, W, turn, 6, 1)):
+        for cands in (
+            algorithm1_candidates(psi, theta, W, turn, 6),
+            algorithm2_candidates(psi, theta, W, turn, 6, 1),
+        ):
             ang = [angle_between(h, v) for v in cands.velocities]
             assert max(ang) <= turn + 1e-9
             assert np.all((cands.speed >= W.low) & (cands.speed <= W.high + 1e-12))

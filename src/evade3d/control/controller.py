@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike
 from evade3d.baselines import BASELINES
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control import paper
+from evade3d.control.compiled import CompiledChecker
 from evade3d.control.cost_search import CostSearch
 from evade3d.control.fast import FastChecker
 from evade3d.control.limits import VehicleLimits, speed_window, turn_limit
@@ -30,7 +31,11 @@ from evade3d.perception.tracked import TrackedPerception
 
 BRANCHES = ("goal", "max-turn", "algorithm-1", "algorithm-2", "fallback")
 METHODS = {"paper": paper.decide, "evade3d": CostSearch, **BASELINES}
-CHECKERS: dict[str, type[LemmaChecker]] = {"reference": LemmaChecker, "fast": FastChecker}
+CHECKERS: dict[str, type[LemmaChecker]] = {
+    "reference": LemmaChecker,
+    "fast": FastChecker,
+    "compiled": CompiledChecker,
+}
 PERCEPTIONS = {"paper": PaperPerception, "tracked": TrackedPerception}
 
 

@@ -45,6 +45,8 @@ _CHUNK_ELEMENTS = 32_768  # candidate-point pairs per numpy batch: small enough 
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
 ESCAPE_STEPS = 3  # steps ahead in which an unsafe candidate's intrusion is weighed first
 REPRESENTATIVES = 256  # points standing in for the cloud in the cost terms (x4 if none safe)
+_FIRST_BATCH = 64  # candidates checked first, in order of their cost bound (then doubling)
+_MAX_BATCH = 1024
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,7 @@ def conflict_times(
     radii: FloatArray,
     horizon: float,
     escape_time: float = 0.0,
+    compiled: bool = False,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Time of the first predicted conflict, clearance margin and near-term intrusion.
 
@@ -76,12 +79,26 @@ def conflict_times(
     horizon − radius); intrusion, max over points of (radius − closest approach
     within [0, escape_time]), floored at 0 (how deep it is, or gets, in the next
     seconds: for a point already inside, receding keeps it at today's depth).
+    ``compiled``: the same in a numba kernel (``_kernels.py``), equal to rounding.
     """
     m, n = len(candidates), len(points)
     ttc = np.full(m, np.inf)
     margin = np.full(m, np.inf)
     intrusion = np.zeros(m)
     if n == 0:
+        return ttc, margin, intrusion
+    if compiled:
+        from evade3d.control import _kernels
+
+        _kernels.conflict_times(
+            *(np.ascontiguousarray(a, dtype=float) for a in (position, candidates, points)),
+            *(np.ascontiguousarray(a, dtype=float) for a in (velocities, radii)),
+            float(horizon),
+            float(escape_time),
+            ttc,
+            margin,
+            intrusion,
+        )
         return ttc, margin, intrusion
     p = points - position
     pp = np.einsum("nk,nk->n", p, p)
@@ -112,14 +129,19 @@ def representatives(
     max_points: int = REPRESENTATIVES,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """At most ``max_points`` stand-ins for the cost terms: one per voxel and velocity
-    bin (0.1 m/s), at the centroid, moving at the mean velocity, its radius widened by
-    the farthest member. The voxel side starts at the smallest radius / 2 and doubles
-    until few enough remain. Safety is still decided on every point by the checker."""
+    bin (0.1 m/s, doubled while more bins than that are occupied), at the centroid,
+    moving at the mean velocity, its radius widened by the farthest member. The voxel
+    side starts at the smallest radius / 2 and doubles until few enough remain. Safety
+    is still decided on every point by the checker."""
     n = len(points)
     if n <= max_points:
         return points, velocities, radii
     side = float(radii.min()) / 2.0
-    vkey = np.round(velocities / 0.1).astype(np.int64)
+    v_bin = 0.1
+    vkey = np.round(velocities / v_bin).astype(np.int64)
+    while len(unique_rows(vkey)[0]) > max_points:  # points of many velocities: coarser bins
+        v_bin *= 2.0
+        vkey = np.round(velocities / v_bin).astype(np.int64)
     while True:
         key = np.column_stack([np.floor(points / side).astype(np.int64), vkey])
         _, inverse, counts = unique_rows(key)
@@ -173,33 +195,54 @@ class CostSearch:
 
     def __call__(self, s: Situation) -> Decision:
         vel, yaw_off, pitch_off = self.candidates(s)
-        safe = s.checker.safe_mask(vel)  # Lemma 1 for every candidate
+        n = len(vel)
         wet = self._below_surface(s, vel)
-        safe &= wet
-        # with safe candidates only their margins matter: evaluate those alone; without,
-        # the ranking decides where the vehicle goes, so use a four times finer cloud
-        rows = np.flatnonzero(safe) if safe.any() else np.arange(len(vel))
-        pts, pvel, prad = representatives(
-            s.points,
-            s.point_velocities,
-            s.point_radii,
-            self.max_representatives * (1 if safe.any() else 4),
-        )
-        ttc, margin, intrusion = (np.full(len(vel), np.nan) for _ in range(3))
-        ttc[rows], margin[rows], intrusion[rows] = conflict_times(
-            s.position, vel[rows], pts, pvel, prad, s.horizon, ESCAPE_STEPS * s.dt
-        )
-        terms = self._terms(s, vel, yaw_off, margin, not safe[0])
+        goal_safe = bool(wet[0] and s.checker.safe_mask(vel[:1])[0])
+        terms = self._terms(s, vel, yaw_off, not goal_safe)
         w = self.weights
-        cost = sum(getattr(w, k) * terms[k] for k in asdict(w))
+        # every term but clearance is known before any point is looked at, and
+        # clearance >= 0: candidates are checked in order of that lower bound on J, and
+        # the search stops once the bound exceeds the runner-up's cost
+        bound = sum(getattr(w, k) * terms[k] for k in asdict(w) if k != "clearance")
+        safe = np.zeros(n, dtype=bool)
+        ttc, margin, intrusion = (np.full(n, np.nan) for _ in range(3))
+        terms["clearance"] = np.full(n, np.nan)
+        cost = np.full(n, np.nan)
+        pts, pvel, prad = representatives(
+            s.points, s.point_velocities, s.point_radii, self.max_representatives
+        )
+        by_bound = np.arange(n) if s.explain else np.lexsort((np.arange(n), bound))
+        lo, batch = 0, n if s.explain else _FIRST_BATCH
+        while lo < n:
+            rows = by_bound[lo : lo + batch]
+            rows = rows[wet[rows]]
+            safe[rows] = s.checker.safe_mask(vel[rows])
+            self._score(
+                s, vel, safe[rows], rows, (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
+            )
+            lo, batch = lo + batch, min(2 * batch, _MAX_BATCH)
+            found = cost[safe]
+            if lo < n and len(found) >= 2:
+                runner_cost = np.partition(found, 1)[1]
+                if bound[by_bound[lo]] > runner_cost + 1e-9:
+                    break
         if safe.any():
-            order = np.lexsort((np.arange(len(vel)), cost, ~safe))
+            order = np.lexsort((np.arange(n), cost, ~safe))
             branch = "goal" if safe[0] and order[0] == 0 else "cost"
         else:  # least intrusion in the next steps, then the most time, then the cost
+            # without a safe candidate the ranking decides where the vehicle goes: every
+            # candidate, against a four times finer cloud
+            reps = representatives(
+                s.points, s.point_velocities, s.point_radii, 4 * self.max_representatives
+            )
+            every = np.arange(n)
+            self._score(
+                s, vel, np.ones(n, dtype=bool), every, reps, terms, cost, (ttc, margin, intrusion)
+            )
             t_rank = np.round(np.minimum(ttc, s.horizon), 6)
             order = np.lexsort(
                 (
-                    np.arange(len(vel)),
+                    every,
                     cost,
                     -np.round(margin, 6),
                     -t_rank,
@@ -231,20 +274,63 @@ class CostSearch:
             "weights": asdict(w),
             "side": self._side,
         }
-        if s.explain:
+        if s.explain:  # the unsafe candidates' scores too, for the figure only
+            g_ttc, g_cost = ttc.copy(), cost.copy()
+            unscored = np.flatnonzero(np.isnan(cost))
+            self._score(
+                s,
+                vel,
+                np.ones(len(unscored), bool),
+                unscored,
+                (pts, pvel, prad),
+                {**terms, "clearance": terms["clearance"].copy()},
+                g_cost,
+                (g_ttc, margin.copy(), intrusion.copy()),
+            )
             details["grid"] = {
                 "velocities": vel,
                 "speed": np.linalg.norm(vel, axis=1),
                 "yaw_offset": yaw_off,
                 "pitch_offset": pitch_off,
                 "safe": safe,
-                "ttc": ttc,
-                "cost": cost,
+                "ttc": g_ttc,
+                "cost": g_cost,
                 "chosen": best,
                 "runner_up": runner,
             }
         count = 0 if safe[best] else int(s.checker.counts(vel[best : best + 1])[0])
-        return Decision(vel[best], branch, count, len(vel), details)
+        return Decision(vel[best], branch, count, n, details)
+
+    def _score(
+        self,
+        s: Situation,
+        vel: FloatArray,
+        wanted: np.ndarray,
+        rows: np.ndarray,
+        reps: tuple[FloatArray, FloatArray, FloatArray],
+        terms: dict[str, FloatArray],
+        cost: FloatArray,
+        out: tuple[FloatArray, FloatArray, FloatArray],
+    ) -> None:
+        """Conflict times, clearance and cost J of ``rows[wanted]``, written in place."""
+        rows = rows[wanted]
+        if len(rows) == 0:
+            return
+        ttc, margin, intrusion = out
+        ttc[rows], margin[rows], intrusion[rows] = conflict_times(
+            s.position,
+            vel[rows],
+            *reps,
+            s.horizon,
+            ESCAPE_STEPS * s.dt,
+            compiled=s.config.implementation == "compiled",
+        )
+        if len(s.points):
+            terms["clearance"][rows] = np.clip(1.0 - margin[rows] / s.point_radii.min(), 0.0, None)
+        else:
+            terms["clearance"][rows] = 0.0
+        w = self.weights
+        cost[rows] = sum(getattr(w, k) * terms[k][rows] for k in asdict(w))
 
     @staticmethod
     def _below_surface(s: Situation, vel: FloatArray) -> np.ndarray:
@@ -261,9 +347,9 @@ class CostSearch:
         s: Situation,
         vel: FloatArray,
         yaw_off: FloatArray,
-        margin: FloatArray,
         goal_conflicts: bool,
     ) -> dict[str, FloatArray]:
+        """Every cost term but clearance (which needs the points), per candidate."""
         lim = s.limits
         g = s.goal - s.position
         g_hat = g / max(np.linalg.norm(g), 1e-9)
@@ -271,12 +357,8 @@ class CostSearch:
         v_norm = float(np.linalg.norm(s.velocity))
         h = s.velocity / v_norm if v_norm > 0 else g_hat
         cos_turn = np.clip(vel @ h / np.maximum(speed, 1e-12), -1.0, 1.0)
-        r = s.point_radii.min() if len(s.point_radii) else 1.0
         terms = {
             "progress": 1.0 - vel @ g_hat / lim.max_speed,
-            "clearance": np.clip(1.0 - margin / r, 0.0, None)
-            if len(s.points)
-            else np.zeros(len(vel)),
             "turn": np.arccos(cos_turn) / max(s.turn_limit, 1e-12),
             "speed_change": np.abs(speed - v_norm) / max(lim.max_accel * s.dt, 1e-12),
         }

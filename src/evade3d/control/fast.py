@@ -22,6 +22,9 @@ not approximate; it avoids work.
    point: a candidate whose sure-fail cells already hold that many points leaves the
    traversal. ``first_safe`` walks the candidates in search order in growing batches and
    stops at the first batch holding a safe one.
+4. Below ``_DENSE_PAIRS`` candidate-point pairs there is no tree: every pair's clearance
+   comes from two matrix products (no (m, n, 3) arrays), and the pairs within the margin
+   of their radius are recomputed with the reference's arithmetic.
 """
 
 from __future__ import annotations
@@ -33,7 +36,9 @@ import numpy as np
 from evade3d.control.safety import LemmaChecker, segment_clearance_sq
 from evade3d.geometry import FloatArray, unique_rows
 
-_SMALL_PAIRS = 20_000  # candidates × points below which the reference itself is faster
+_SMALL_PAIRS = 2_000  # candidates × points below which the reference itself is faster
+_DENSE_PAIRS = 400_000  # below this the dense matrix-product path beats the octree
+_DENSE_CHUNK = 131_072  # candidate-point pairs per dense batch
 _PAIR_ELEMENTS = 400_000  # candidate-point pairs tested exactly per numpy batch
 _FIRST_BATCH = 32  # first_safe: candidates in the first batch (doubling up to _MAX_BATCH)
 _MAX_BATCH = 1024
@@ -108,6 +113,8 @@ class FastChecker(LemmaChecker):
 
     def _capped_counts(self, cands: FloatArray, need: int) -> np.ndarray:
         """min(col(v), need) for each row of ``cands``, exactly as the reference."""
+        if len(cands) * len(self.points) <= _DENSE_PAIRS:
+            return np.minimum(self._dense_counts(cands), need)
         tree = self._octree()
         m = len(cands)
         count = np.zeros(m)
@@ -128,6 +135,36 @@ class FastChecker(LemmaChecker):
             else:
                 count += self._leaf_counts(cands, rows, cols, level, m)
         return np.minimum(count, need).astype(np.int64)
+
+    def _dense_counts(self, cands: FloatArray) -> np.ndarray:
+        """col(v) of every row of ``cands`` by matrix products; borderline pairs exactly."""
+        rel = self.points - self.position
+        vo, h = self.point_velocities, self.horizon
+        pp = np.einsum("nk,nk->n", rel, rel)
+        p_vo = np.einsum("nk,nk->n", rel, vo)
+        vo_vo = np.einsum("nk,nk->n", vo, vo)
+        r2 = self.radii * self.radii
+        scale = float(np.sqrt(pp.max())) + h * (
+            float(np.abs(cands).max(initial=0.0)) + float(np.sqrt(vo_vo.max()))
+        )
+        tol = 1e-9 * scale * scale + 1e-9  # far above the float error of either form
+        out = np.empty(len(cands), dtype=np.int64)
+        step = max(1, _DENSE_CHUNK // len(rel))
+        for lo in range(0, len(cands), step):
+            c = cands[lo : lo + step]
+            pd = (c @ rel.T - p_vo) * h  # p·d, d = (v − v_O)·k_p·dt
+            dd = (np.einsum("bk,bk->b", c, c)[:, None] - 2.0 * (c @ vo.T) + vo_vo) * (h * h)
+            dd = np.maximum(dd, 0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                s = np.where(dd > 0.0, np.clip(pd / dd, 0.0, 1.0), 0.0)
+            clear = pp - s * (2.0 * pd - s * dd)
+            fails = clear <= r2
+            border = np.abs(clear - r2) <= tol
+            if border.any():
+                b_rows, b_cols = np.nonzero(border)
+                fails[b_rows, b_cols] = self._exact(c[b_rows], b_cols)
+            out[lo : lo + step] = fails.sum(axis=1)
+        return out
 
     def _leaf_counts(
         self, cands: FloatArray, rows: np.ndarray, cols: np.ndarray, level: _Level, m: int

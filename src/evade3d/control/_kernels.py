@@ -1,0 +1,121 @@
+"""The compiled kernels of ``compiled.CompiledChecker`` (numba; imported on first use).
+
+``fails`` is the reference's per-point test in the reference's order of operations;
+``brute_counts`` tests the points in the given order, ``tree_counts`` walks a flattened
+octree (``compiled.CompiledChecker._flat_tree``) depth first. Both stop a candidate at
+``need`` failing points and write min(col(v), need) to ``out``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_jit = numba.njit(cache=True, nogil=True, fastmath=False)
+
+
+@_jit
+def fails(p0, p1, p2, v0, v1, v2, c0, c1, c2, h, r2):
+    """The reference's per-point test (``safety.segment_clearance_sq`` <= r²)."""
+    d0 = (c0 - v0) * h
+    d1 = (c1 - v1) * h
+    d2 = (c2 - v2) * h
+    pd = p0 * d0 + p1 * d1 + p2 * d2
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    s = 0.0
+    if dd > 0.0:
+        s = min(max(pd / dd, 0.0), 1.0)
+    pp = p0 * p0 + p1 * p1 + p2 * p2
+    clear = max(pp - 2.0 * s * pd + s * s * dd, 0.0)
+    return clear <= r2
+
+
+@_jit
+def brute_counts(cands, rel, vo, r2, h, need, out):
+    for i in range(cands.shape[0]):
+        c0, c1, c2 = cands[i, 0], cands[i, 1], cands[i, 2]
+        count = 0
+        for j in range(rel.shape[0]):
+            if fails(rel[j, 0], rel[j, 1], rel[j, 2], vo[j, 0], vo[j, 1], vo[j, 2],
+                      c0, c1, c2, h, r2[j]):  # fmt: skip
+                count += 1
+                if count >= need:
+                    break
+        out[i] = count
+
+
+@_jit
+def tree_counts(
+    cands, h, margin, top, centre, velocity, slack, r_min, r_max, size,
+    child_first, child_count, leaf_start, leaf_count, rel, vo, r2, need, out,
+):  # fmt: skip
+    stack = np.empty(len(centre) + 1, dtype=np.int64)
+    for i in range(cands.shape[0]):
+        c0, c1, c2 = cands[i, 0], cands[i, 1], cands[i, 2]
+        count = 0.0
+        sp = 0
+        for t in top:
+            stack[sp] = t
+            sp += 1
+        while sp > 0 and count < need:
+            sp -= 1
+            k = stack[sp]
+            d0 = (c0 - velocity[k, 0]) * h
+            d1 = (c1 - velocity[k, 1]) * h
+            d2 = (c2 - velocity[k, 2]) * h
+            x0, x1, x2 = centre[k, 0], centre[k, 1], centre[k, 2]
+            pd = x0 * d0 + x1 * d1 + x2 * d2
+            dd = d0 * d0 + d1 * d1 + d2 * d2
+            s = 0.0
+            if dd > 0.0:
+                s = min(max(pd / dd, 0.0), 1.0)
+            dist = np.sqrt(max(x0 * x0 + x1 * x1 + x2 * x2 - 2.0 * s * pd + s * s * dd, 0.0))
+            sl = slack[k] + margin
+            if dist + sl <= r_min[k]:  # every point of the cell fails
+                count += size[k]
+            elif dist - sl <= r_max[k]:  # undecided: children, or the points
+                if child_count[k] > 0:
+                    for q in range(child_first[k], child_first[k] + child_count[k]):
+                        stack[sp] = q
+                        sp += 1
+                else:
+                    for j in range(leaf_start[k], leaf_start[k] + leaf_count[k]):
+                        if fails(rel[j, 0], rel[j, 1], rel[j, 2], vo[j, 0], vo[j, 1],
+                                  vo[j, 2], c0, c1, c2, h, r2[j]):  # fmt: skip
+                            count += 1.0
+                            if count >= need:
+                                break
+        out[i] = min(count, need)
+
+
+@_jit
+def conflict_times(
+    position, cands, points, velocities, radii, horizon, escape_time, ttc, margin, intrusion
+):
+    """``cost_search.conflict_times`` per pair, without (m, n) arrays (same definitions)."""
+    for i in range(cands.shape[0]):
+        t_first, low, deep = np.inf, np.inf, 0.0
+        for j in range(points.shape[0]):
+            p0 = points[j, 0] - position[0]
+            p1 = points[j, 1] - position[1]
+            p2 = points[j, 2] - position[2]
+            w0 = cands[i, 0] - velocities[j, 0]
+            w1 = cands[i, 1] - velocities[j, 1]
+            w2 = cands[i, 2] - velocities[j, 2]
+            pp = p0 * p0 + p1 * p1 + p2 * p2
+            pw = p0 * w0 + p1 * w1 + p2 * w2
+            ww = w0 * w0 + w1 * w1 + w2 * w2
+            r = radii[j]
+            free = pw / ww if ww > 0.0 else 0.0
+            tau = min(max(free, 0.0), horizon)
+            d = np.sqrt(max(pp - 2.0 * tau * pw + tau * tau * ww, 0.0))
+            low = min(low, d - r)
+            tau_s = min(max(free, 0.0), escape_time)
+            d_s = np.sqrt(max(pp - 2.0 * tau_s * pw + tau_s * tau_s * ww, 0.0))
+            deep = max(deep, r - d_s)
+            disc = pw * pw - ww * (pp - r * r)
+            if pp > r * r and disc >= 0.0 and pw > 0.0 and ww > 0.0:
+                enter = (pw - np.sqrt(disc)) / ww
+                if enter <= horizon:
+                    t_first = min(t_first, enter)
+        ttc[i], margin[i], intrusion[i] = t_first, low, deep
