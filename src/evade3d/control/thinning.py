@@ -108,7 +108,9 @@ def _voxel_first(points: FloatArray, low: FloatArray, h: float) -> tuple[np.ndar
     voxel_sorted = np.cumsum(new) - 1
     off = np.einsum("ij,ij->i", p - centroid[voxel_sorted], p - centroid[voxel_sorted])
     # the point nearest its voxel's centroid stands for the voxel (ties: the first)
-    nearest = np.lexsort((np.arange(len(p)), off, voxel_sorted))[starts]
+    is_min = off == np.minimum.reduceat(off, starts)[voxel_sorted]
+    at = np.flatnonzero(is_min)
+    nearest = at[np.r_[True, voxel_sorted[at[1:]] != voxel_sorted[at[:-1]]]]
     first = order[nearest]
     voxel = np.empty(len(key), dtype=np.int64)
     voxel[order] = voxel_sorted
