@@ -18,8 +18,9 @@ ANGLES = [(rng.uniform(-np.pi, np.pi), rng.uniform(-1.5, 1.5)) for _ in range(50
 
 @pytest.mark.parametrize(("psi", "theta"), ANGLES)
 def test_rotation_of_body_forward_is_the_heading(psi, theta):
-    np.testing.assert_allclose(rot_yaw_pitch(psi, theta) @ [1.0, 0, 0], heading(psi, theta),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        rot_yaw_pitch(psi, theta) @ [1.0, 0, 0], heading(psi, theta), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize(("psi", "theta"), ANGLES)

@@ -81,6 +81,18 @@ def test_unknown_class_and_bad_params_raise():
         episode_seeds(0, "vortex", 1)
     with pytest.raises(InputError, match="min_obstacle_speed"):
         EncounterParams(min_obstacle_speed=7.0, max_obstacle_speed=6.0)
+    with pytest.raises(InputError, match="unknown sonar 'sidescan'; known: paper, dense"):
+        EncounterParams(sonar="sidescan")
+
+
+def test_dense_sonar_preset_changes_only_the_sonar():
+    seq = episode_seeds(0, "crossing-right", 1)[0]
+    paper = generate("crossing-right", seq, P)
+    dense = generate("crossing-right", seq, EncounterParams(sonar="dense"))
+    assert (dense.sonar.horizontal_rays, dense.sonar.vertical_rays) == (128, 128)
+    assert dense.sonar.horizontal_fov_deg == dense.sonar.vertical_fov_deg == 50.0
+    assert dense.sonar.range == paper.sonar.range
+    assert dense.obstacles == paper.obstacles and dense.seed == paper.seed
 
 
 @pytest.mark.parametrize("cls", ["gap", "crossing-left", "mixed"])

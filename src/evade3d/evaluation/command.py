@@ -29,6 +29,11 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
     p.add_argument("--stress", action="store_true", help="also run every sensor fault")
+    p.add_argument(
+        "--sonar",
+        default="paper",
+        help="sonar preset: paper (10 x 10 beams, 180 deg) or dense (128 x 128, 50 deg)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -37,7 +42,7 @@ def register(subparsers) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from evade3d.control.controller import METHODS
-    from evade3d.evaluation.encounters import CLASSES
+    from evade3d.evaluation.encounters import CLASSES, EncounterParams
     from evade3d.evaluation.sweep import (
         STRESS_FAULTS,
         Progress,
@@ -47,6 +52,7 @@ def main(args: argparse.Namespace) -> int:
     )
 
     spec = SweepSpec(
+        params=EncounterParams(sonar=args.sonar),
         methods=args.methods or tuple(METHODS),
         classes=args.classes or CLASSES,
         episodes=args.episodes,

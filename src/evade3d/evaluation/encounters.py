@@ -68,6 +68,19 @@ MOVING_CLASSES = ("head-on", "crossing-right", "crossing-left", "overtaking")
 _MAX_DRAWS = 1000  # rejection sampling gives up past this many tries per obstacle
 
 
+# sonar presets: the paper's (10 x 10 beams over 180 x 180 deg) and a dense one like a
+# Coda Octopus Echoscope (128 x 128 over 50 x 50 deg, as scenarios/paper-*-dense.toml)
+SONARS: dict[str, dict[str, float | int]] = {
+    "paper": {},
+    "dense": {
+        "horizontal_rays": 128,
+        "vertical_rays": 128,
+        "horizontal_fov_deg": 50.0,
+        "vertical_fov_deg": 50.0,
+    },
+}
+
+
 @dataclass(frozen=True)
 class EncounterParams:
     """Knobs of the generator (SI units). Defaults are the paper's vehicle and sonar."""
@@ -79,6 +92,7 @@ class EncounterParams:
     max_obstacle_speed: float = ControllerConfig().max_obstacle_speed  # m/s
     min_obstacle_speed: float = 1.0  # m/s
     detection_range: float = SonarConfig().range  # m, the sonar's range
+    sonar: str = "paper"  # a key of SONARS: the beams and field of view
     nominal_speed: float = VehicleConfig().max_speed  # m/s, for the collision course
     meeting_time: tuple[float, float] = (15.0, 30.0)  # s, when the courses would meet
     window_size: tuple[float, float] = (30.0, 60.0)  # m, side of the gap's window
@@ -97,6 +111,8 @@ class EncounterParams:
                 raise InputError(f"{name} must be a positive finite number")
         if not 0.0 < self.min_obstacle_speed <= self.max_obstacle_speed:
             raise InputError("need 0 < min_obstacle_speed <= max_obstacle_speed")
+        if self.sonar not in SONARS:
+            raise InputError(f"unknown sonar {self.sonar!r}; known: {', '.join(SONARS)}")
         if self.density < 0.0:
             raise InputError("density must be >= 0")
 
@@ -158,7 +174,7 @@ def generate(
         seed=seed,
         vehicle=VehicleConfig(position=tuple(start), velocity=(0.0, 6.3, 0.0)),
         goal={"position": tuple(goal)},
-        sonar=SonarConfig(range=p.detection_range),
+        sonar=SonarConfig(range=p.detection_range, **SONARS[p.sonar]),
         controller=ControllerConfig(method=method, max_obstacle_speed=p.max_obstacle_speed),
         obstacles=obstacles,
     )
