@@ -79,6 +79,18 @@ def test_wall_and_moving_cylinder_in_one_ping_both_right():
     assert np.median(cyl_err) <= 0.1 and np.quantile(cyl_err, 0.95) <= 0.3
 
 
+def test_a_ping_without_points_makes_no_track_and_no_warning():
+    import warnings
+
+    perc = TrackedPerception(ControllerConfig(), R, SONAR)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "Mean of empty slice" was raised here
+        for k in range(3):
+            seen = perc.update(float(k), np.zeros(3), 0.0, 0.0, np.empty((0, 3)))
+    assert perc.tracker.tracks == []
+    assert seen.details["tracks"] == 0 and len(seen.points) == 0
+
+
 def test_paper_mode_mixes_the_two_motions():
     # Section 4 as written: one whole-cloud ICP for a static wall and a moving face in one
     # cloud. The clouds go straight to the estimator, the same points every ping and the
@@ -165,14 +177,7 @@ VELOCITY_SCENARIOS = [
     "paper-2",
     "paper-3",
     "moving-head-on-cylinder",
-    pytest.param(
-        "moving-overtaking-sphere",
-        marks=pytest.mark.xfail(
-            reason="measured (method paper, seeds 0-2): static wall median speed 0.89, 0.27, "
-            "0.13 m/s (target 0.05): plane fits on few columns of a wall",
-            strict=False,
-        ),
-    ),
+    "moving-overtaking-sphere",
 ]
 
 

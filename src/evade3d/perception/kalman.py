@@ -10,6 +10,15 @@ observes (along a wall, the vertical of a vertical cylinder) gets no measurement
 velocity stays at the prior (zero, variance ``prior_std²``, growing), so there is no
 false motion and the covariance says honestly that the motion there is unknown.
 
+Leaks. A measurement along a direction n that is slightly off a never-observed one
+(a wall's fitted normal tilted 0.002 rad towards the vertical) moves the state there by
+K = P·n / S, large because P is at the prior: measured, 20 plane fits of a static wall
+walked its vertical speed to 0.1 m/s (its σ still 3 m/s). So the update leaves at the
+prior (Schmidt / "consider" update: their variance is in S, their state is not changed)
+every direction that is still near the prior (P ≥ ``NEAR_PRIOR`` × prior) and about
+which the measurement alone tells less than the prior does (information × prior variance
+< 1, i.e. the measurement's σ there exceeds the prior σ).
+
 Consecutive fits share most of their clouds (a window of the track's last pings), so
 their errors are not independent; each fit's variances are multiplied by the number
 of clouds it used, so that one cloud's information is counted about once.
@@ -23,6 +32,7 @@ from evade3d.perception._validate import FloatArray
 
 GATE_CHI2 = {1: 10.83, 2: 13.82, 3: 16.27}  # χ²(r) at 99.9 %: larger innovations are outliers
 RESTART_AFTER = 3  # consecutive outliers: the filter, not the fits, is wrong; back to the prior
+NEAR_PRIOR = 0.5  # P / prior variance at least this along a direction: never observed
 
 
 class VelocityKF:
@@ -68,8 +78,20 @@ class VelocityKF:
             S = H @ self.P @ H.T + R
         self._streak = 0
         K = self.P @ H.T @ np.linalg.inv(S)
+        N = self._unobserved(H, R)
+        K = K - N @ (N.T @ K)  # no state change along them (module docstring: leaks)
         self.v = self.v + K @ y
         IKH = np.eye(3) - K @ H
         self.P = IKH @ self.P @ IKH.T + K @ R @ K.T  # Joseph form
         self.updates += 1
         return True
+
+    def _unobserved(self, H: FloatArray, R: FloatArray) -> FloatArray:
+        """(3, m) orthonormal directions left at the prior by a measurement (H, R)."""
+        lam, vec = np.linalg.eigh(self.P)
+        U = vec[:, lam >= NEAR_PRIOR * self.prior_var]
+        if not U.shape[1]:
+            return U
+        A = H @ U
+        mu, w = np.linalg.eigh(A.T @ np.linalg.solve(R, A))  # its information within U
+        return U @ w[:, mu * self.prior_var < 1.0]

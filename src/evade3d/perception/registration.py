@@ -37,7 +37,10 @@ observe get no value at all (``kalman`` then leaves them at the prior).
 A fit needs ``POINTS_PER_PARAMETER`` residuals per parameter: with fewer a wrong shape
 fits within the noise (measured on moving-crossing-box: a box corner taken for a
 5-parameter cylinder from 8 points and for a 7-parameter sphere from 12, both with
-velocities 6 m/s off and standard deviations under 0.1 m/s).
+velocities 6 m/s off and standard deviations under 0.1 m/s). The cylinder's residual
+ignores z, so points of one ping within the fit bound horizontally count once: measured
+before, a sphere seen by two beams of one azimuth per ping (12 points, 6 independent)
+taken for a cylinder with a velocity 1.4 m/s off and a standard deviation of 0.05 m/s.
 """
 
 from __future__ import annotations
@@ -136,8 +139,10 @@ def fit_surface(
     p = pts - centre
     newest = p[len(pts) - len(clouds[-1]) :]
     bound = FIT_SIGMAS * noise + FIT_SLACK
+    columns = _distinct_xy(p, tau, bound)
     for fit in (_cylinder, _sphere, _plane, _planes):
-        if len(p) < POINTS_PER_PARAMETER * PARAMETERS.get(fit.__name__[1:], 8):
+        count = columns if fit is _cylinder else len(p)
+        if count < POINTS_PER_PARAMETER * PARAMETERS.get(fit.__name__[1:], 8):
             continue  # too few points: a wrong shape would fit within the noise
         planar = fit in (_plane, _planes)
         res = (
@@ -266,7 +271,8 @@ def _moving_plane(
     p: FloatArray, tau: FloatArray, noise: float, speed: float
 ) -> _MovingPlane | None:
     """n the least-variance axis of p after regressing out [τ, 1]; None if not planar or
-    all points are of one time (u unobservable).
+    the points are of fewer than ``MIN_CLOUDS`` pings (measured: a box's bottom face seen
+    in one ping plus one point of its side 13 s earlier gave u = 1.56 m/s, σ 0.04 m/s).
 
     ``var_u`` is the marginal of the full 4 × 4 Hessian over (tilt of n along its two
     tangents, u, d), Jacobian rows (t₁·p, t₂·p, −τ, −1): on a wall seen by one column of
@@ -278,8 +284,8 @@ def _moving_plane(
     (measured without it: a plane fitted to a column of beams on a moving cylinder, its
     normal 0.01 rad off the horizontal, put 0.25 m/s of false vertical speed in the
     filter once later fits fixed the horizontal velocity)."""
-    if np.ptp(tau) <= 0.0 or len(p) < MIN_PLANE_POINTS:
-        return None
+    if len(np.unique(tau)) < MIN_CLOUDS or len(p) < MIN_PLANE_POINTS:
+        return None  # u from fewer pings: one stray point of another ping would set it
     w = np.ones(len(p))
     for _ in range(GN_ITERATIONS):
         a, b = _weighted_line(p, tau, w)  # p ≈ τ·a + b
@@ -545,6 +551,16 @@ def _plane_step(moved, target, normals, tree, max_distance, noise):
     lam, vec = _observable(info)
     step = vec @ ((vec.T @ grad) / lam) if len(lam) else np.zeros(3)
     return step, info, _scale(np.abs(e), noise), idx, w
+
+
+def _distinct_xy(p: FloatArray, tau: FloatArray, cell: float) -> float:
+    """Effective number of constraints a vertical cylinder gets: its residual ignores z, so
+    points of one ping within ``cell`` m of each other horizontally (a column of beams at
+    one azimuth) count as one: Σ 1 / (points of its ping within ``cell`` of each point)."""
+    ping = np.unique(tau, return_inverse=True)[1].reshape(-1)
+    key = np.column_stack([p[:, :2], ping * 4.0 * cell])  # pings farther apart than cell
+    near = cKDTree(key).query_ball_point(key, cell, return_length=True)
+    return float(np.sum(1.0 / near))
 
 
 def _condition(H: FloatArray) -> float:

@@ -231,10 +231,10 @@ class TrackedPerception:
                 if out.any():
                     pts.append(world[out])
                     vel.append(np.broadcast_to(tr.velocity, (int(out.sum()), 3)))
-                    sig.append(tr.kf.std_along(cloud.surface_normals()[out]))
-                    sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1]))
-                    speed = min(WIDEN_SIGMAS * sigma, self.config.max_obstacle_speed)
-                    reach.append(np.full(int(out.sum()), speed * (time - cloud.time)))
+                    s_n = tr.kf.std_along(cloud.surface_normals()[out])
+                    sig.append(s_n)
+                    speed = np.minimum(WIDEN_SIGMAS * s_n, self.config.max_obstacle_speed)
+                    reach.append(speed * (time - cloud.time))
         if not pts:
             return np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0)
         p, v, s = np.vstack(pts[::-1]), np.vstack(vel[::-1]), np.concatenate(sig[::-1])

@@ -152,11 +152,15 @@ class Tracker:
     ) -> np.ndarray:
         """Update the tracks with one ping's clusters; returns (n,) each point's track id."""
         cfg = self.config
+        # unseen for longer than memory_time: dead before association (measured: a box's
+        # track matched again 11 s after it was last seen, fitted across the gap)
+        self.tracks = [tr for tr in self.tracks if time - tr.last_seen <= cfg.memory_time]
         for tr in self.tracks:
             tr.kf.predict(time - tr.time)
             tr.time = time
         order = np.argsort(labels, kind="stable")
-        clusters = np.split(order, np.cumsum(np.bincount(labels, minlength=k))[:-1])
+        # no points: no cluster (np.split of an empty array gives one empty piece)
+        clusters = np.split(order, np.cumsum(np.bincount(labels, minlength=k))[:-1]) if k else []
         ranges = np.linalg.norm(points - sensor, axis=1)
         cost, gate = self._costs(time, points, ranges, clusters)
         members: dict[int, list[int]] = {}
@@ -229,12 +233,12 @@ class Tracker:
         self, tr: Track, time: float, sensor: FloatArray, pts: FloatArray, ranges: FloatArray
     ) -> None:
         cfg = self.config
-        history = list(tr.clouds)[-(MODEL_PINGS - 1) :]
         tr.clouds.append(Cloud(time, pts, sensor))
         while time - tr.clouds[0].time > cfg.memory_time:
             tr.clouds.popleft()
         if len(tr.clouds) > MAX_TRACK_CLOUDS:
             self._space_out(tr)
+        history = list(tr.clouds)[-MODEL_PINGS:-1]  # within memory_time, like the memory
         fit = self._estimate(tr, history, time, pts, ranges)
         if fit is None or fit.scale > FIT_SIGMAS * cfg.noise + FIT_SLACK:
             return  # no estimate, or one whose residuals say it does not explain the cloud
