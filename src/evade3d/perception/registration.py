@@ -126,9 +126,12 @@ def fit_surface(
     prior: FloatArray,
     noise: float,
     max_speed: float = 0.0,
+    first: str | None = None,
 ) -> VelocityFit | None:
     """Moving plane(s), vertical cylinder or sphere fitted to the clouds (module doc);
-    ``max_speed`` [m/s] bounds the speed along a plane (its normal's error times it)."""
+    ``max_speed`` [m/s] bounds the speed along a plane (its normal's error times it).
+    ``first``: the model tried before the others (a track's last accepted one: an
+    obstacle keeps its shape, and one fit instead of up to four is most of the time)."""
     if len(clouds) < MIN_CLOUDS:
         return None
     pts = np.vstack(clouds)
@@ -139,12 +142,12 @@ def fit_surface(
     p = pts - centre
     newest = p[len(pts) - len(clouds[-1]) :]
     bound = FIT_SIGMAS * noise + FIT_SLACK
-    columns = _distinct_xy(p, tau, bound)
-    for fit in (_cylinder, _sphere, _plane, _planes):
-        count = columns if fit is _cylinder else len(p)
-        if count < POINTS_PER_PARAMETER * PARAMETERS.get(fit.__name__[1:], 8):
+    for name in sorted(_FITS, key=lambda m: m != first):  # stable: the rest in order
+        need = POINTS_PER_PARAMETER * PARAMETERS.get(name, 8)
+        if len(p) < need or (name == "cylinder" and _distinct_xy(p, tau, bound, need) < need):
             continue  # too few points: a wrong shape would fit within the noise
-        planar = fit in (_plane, _planes)
+        fit = _FITS[name]
+        planar = name in ("plane", "planes")
         res = (
             fit(p, tau, prior, noise, newest, max_speed)
             if planar
@@ -351,7 +354,13 @@ def _ransac_plane(
     if m < MIN_PLANE_POINTS:
         return None
     A = np.column_stack([p, -tau, -np.ones(m)])  # (m, 5): A·(n, u, d) = 0 on the plane
-    picks = np.array([rng.choice(m, 4, replace=False) for _ in range(RANSAC_SAMPLES)])
+    picks = rng.integers(0, m, (RANSAC_SAMPLES, 4))
+    while True:  # redraw samples with a repeated point: uniform over 4-point subsets
+        s = np.sort(picks, axis=1)
+        again = np.flatnonzero((s[:, 1:] == s[:, :-1]).any(axis=1))
+        if not len(again):
+            break
+        picks[again] = rng.integers(0, m, (len(again), 4))
     _, sv, vt = np.linalg.svd(A[picks])  # (S, 4, 5)
     x = vt[:, -1, :]  # (S, 5)
     norm = np.linalg.norm(x[:, :3], axis=1)
@@ -553,14 +562,18 @@ def _plane_step(moved, target, normals, tree, max_distance, noise):
     return step, info, _scale(np.abs(e), noise), idx, w
 
 
-def _distinct_xy(p: FloatArray, tau: FloatArray, cell: float) -> float:
+def _distinct_xy(p: FloatArray, tau: FloatArray, cell: float, enough: float) -> float:
     """Effective number of constraints a vertical cylinder gets: its residual ignores z, so
     points of one ping within ``cell`` m of each other horizontally (a column of beams at
-    one azimuth) count as one: Σ 1 / (points of its ping within ``cell`` of each point)."""
-    ping = np.unique(tau, return_inverse=True)[1].reshape(-1)
-    key = np.column_stack([p[:, :2], ping * 4.0 * cell])  # pings farther apart than cell
-    near = cKDTree(key).query_ball_point(key, cell, return_length=True)
-    return float(np.sum(1.0 / near))
+    one azimuth) count as one: Σ 1 / (points of its ping within ``cell`` of each point).
+    Counted ping by ping from the newest, stopping once ``enough``."""
+    count = 0.0
+    for t in np.unique(tau)[::-1]:
+        xy = p[tau == t, :2]
+        count += float(np.sum(1.0 / cKDTree(xy).query_ball_point(xy, cell, return_length=True)))
+        if count >= enough:
+            break
+    return count
 
 
 def _condition(H: FloatArray) -> float:
@@ -579,6 +592,15 @@ def _median(e: FloatArray) -> float:
     return 0.5 * float(part[h - 1] + part[h])
 
 
+def _quantile(e: FloatArray, q: float) -> float:
+    """``np.quantile(e, q)`` (linear) of a 1-D array, by partition."""
+    h = (len(e) - 1) * q
+    lo = int(math.floor(h))
+    hi = min(lo + 1, len(e) - 1)
+    part = np.partition(e, (lo, hi))
+    return float(part[lo] + (h - lo) * (part[hi] - part[lo]))
+
+
 def _huber(e: FloatArray, noise: float) -> FloatArray:
     delta = HUBER_K * max(MAD_TO_SIGMA * _median(e), noise)
     return delta / np.maximum(e, delta)
@@ -590,7 +612,7 @@ def _scale(e: FloatArray, noise: float) -> float:
     accepted when a large minority of points (a second face of a box) does not fit it."""
     if not len(e):
         return math.inf
-    s = max(MAD_TO_SIGMA * _median(e), float(np.quantile(e, 0.9)) / P90_TO_SIGMA)
+    s = max(MAD_TO_SIGMA * _median(e), _quantile(e, 0.9) / P90_TO_SIGMA)
     return max(s, noise)
 
 
@@ -605,3 +627,6 @@ def _observable_cov(cov: FloatArray) -> tuple[FloatArray, FloatArray]:
     lam, vec = np.linalg.eigh(cov)
     keep = np.isfinite(lam) & (lam > 0.0)
     return lam[keep], vec[:, keep]
+
+
+_FITS = {"cylinder": _cylinder, "sphere": _sphere, "plane": _plane, "planes": _planes}

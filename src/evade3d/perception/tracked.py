@@ -70,6 +70,19 @@ def _normals_at(cloud: Cloud, points: FloatArray) -> FloatArray:
     return cloud.normals[cKDTree(cloud.points).query(points)[1]]
 
 
+def _first_per_voxel(points: FloatArray, voxel: float) -> np.ndarray:
+    """Index of the first point in each voxel, voxels in lexicographic order: what
+    ``np.unique(floor(points / voxel), axis=0, return_index=True)`` gives, with the
+    cells packed into one int64 key (``axis=0`` sorts rows, several times slower)."""
+    if not len(points):
+        return np.empty(0, dtype=np.int64)
+    cell = np.floor(points / voxel).astype(np.int64)
+    cell -= cell.min(axis=0)
+    span = cell.max(axis=0) + 1
+    key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+    return np.unique(key, return_index=True)[1]
+
+
 class TrackedPerception:
     """Per-obstacle tracks; see the module docstring."""
 
@@ -195,7 +208,7 @@ class TrackedPerception:
         if pts:
             p, v, w = np.vstack(pts), np.vstack(vel), np.concatenate(widen)
             old = np.concatenate([np.full(len(a), i > 0) for i, a in zip(rank, pts, strict=True)])
-            _, first = np.unique(np.floor(p[old] / MEMORY_VOXEL), axis=0, return_index=True)
+            first = _first_per_voxel(p[old], MEMORY_VOXEL)
             keep = np.concatenate([np.flatnonzero(~old), np.flatnonzero(old)[first]])
             p, v, w = p[keep], v[keep], w[keep]  # newest points all kept, older ones thinned
         else:
@@ -239,5 +252,5 @@ class TrackedPerception:
             return np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0)
         p, v, s = np.vstack(pts[::-1]), np.vstack(vel[::-1]), np.concatenate(sig[::-1])
         a = np.concatenate(reach[::-1])
-        _, keep = np.unique(np.floor(p / MEMORY_VOXEL), axis=0, return_index=True)
+        keep = _first_per_voxel(p, MEMORY_VOXEL)
         return p[keep], v[keep], s[keep], a[keep]

@@ -286,6 +286,7 @@ class Tracker:
                 v,
                 cfg.noise,
                 cfg.max_speed,
+                first=tr.last_fit.model if tr.last_fit is not None else None,
             )
             return fit
         if not history:
