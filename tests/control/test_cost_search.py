@@ -41,6 +41,7 @@ def situation(v, pts, vo, radius=10.0, horizon=80.0, goal=GOAL, cfg=CFG):
         config=cfg,
         dt=1.0,
         checker=LemmaChecker(Q, pts, vo, radii, horizon, 100),
+        safety_radius=radius,
     )
 
 
@@ -199,3 +200,16 @@ def test_never_chooses_a_command_that_leaves_the_water():
         dataclasses.replace(s, config=s.config.model_copy(update={"min_depth": None}))
     )
     assert q[2] + free.command[2] * s.dt < 0.0  # without the floor it would climb out
+
+
+def test_a_climb_is_taken_only_if_the_vehicle_can_level_off_r_below_the_surface():
+    s = situation(np.array([0.0, 6.0, 0.0]), np.empty((0, 3)), np.zeros(3))
+    level, steep, gentle = [0.0, 6.0, 0.0], [0.0, 3.0, -5.0], [0.0, 6.0, -0.5]
+    vel = np.array([level, steep, gentle])
+    at = lambda z: dataclasses.replace(s, position=np.array([0.0, 50.0, z]))  # noqa: E731
+    # from 50 m: rising 5 m/s for 1 s plus arcsin(5/5.83)/1.2 s to level off ends ~44 m
+    assert CostSearch._clear_of_surface(at(50.0), vel).tolist() == [True, True, True]
+    # from 16 m the steep climb would end within r = 10 m of the surface
+    assert CostSearch._clear_of_surface(at(16.0), vel).tolist() == [True, False, True]
+    # already within r of it: only what does not climb
+    assert CostSearch._clear_of_surface(at(5.0), vel).tolist() == [True, False, False]

@@ -105,6 +105,7 @@ def _situation(problem, checker_type, dt=1.0):
         config=config,
         dt=dt,
         checker=checker_type(q, pts, vel, radii, horizon, config.max_collision_count),
+        safety_radius=float(radii.min()) if len(radii) else 10.0,
     )
 
 

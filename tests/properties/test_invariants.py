@@ -81,6 +81,7 @@ def situation(rng, veh, cfg, q, v, pts, goal, impl) -> Situation:
         config=cfg,
         dt=1.0,
         checker=ctl.CHECKERS[impl](q, pts, vo, radii, horizon, cfg.max_collision_count),
+        safety_radius=veh.safety_radius,
     )
 
 

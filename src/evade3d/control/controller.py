@@ -198,6 +198,7 @@ class Evader:
             config=self.config,
             dt=self.dt,
             checker=checker,
+            safety_radius=self.vehicle.safety_radius,
             designated_depth=self.designated_depth,
             explain=self.explain,
         )

@@ -26,7 +26,9 @@ Cost terms (weights in :class:`CostWeights`):
 - ``side``: passing on the other side than at the previous avoiding step (hysteresis).
 
 A candidate that would end the step above ``min_depth`` (the sea surface, z = 0 by
-default) is never taken while another exists. Ties keep the candidate order of
+default) is never taken while another exists, and one is safe only if the vehicle can
+still level off r below the surface after it (the surface bounds the water like an
+obstacle). Ties keep the candidate order of
 Algorithms 1-2 (right before left).
 """
 
@@ -197,7 +199,8 @@ class CostSearch:
         vel, yaw_off, pitch_off = self.candidates(s)
         n = len(vel)
         wet = self._below_surface(s, vel)
-        goal_safe = bool(wet[0] and s.checker.safe_mask(vel[:1])[0])
+        under = wet & self._clear_of_surface(s, vel)  # the surface as a boundary (Lemma 1)
+        goal_safe = bool(under[0] and s.checker.safe_mask(vel[:1])[0])
         terms = self._terms(s, vel, yaw_off, not goal_safe)
         w = self.weights
         # every term but clearance is known before any point is looked at, and
@@ -215,7 +218,7 @@ class CostSearch:
         lo, batch = 0, n if s.explain else _FIRST_BATCH
         while lo < n:
             rows = by_bound[lo : lo + batch]
-            rows = rows[wet[rows]]
+            rows = rows[under[rows]]
             safe[rows] = s.checker.safe_mask(vel[rows])
             self._score(
                 s, vel, safe[rows], rows, (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
@@ -331,6 +334,22 @@ class CostSearch:
             terms["clearance"][rows] = 0.0
         w = self.weights
         cost[rows] = sum(getattr(w, k) * terms[k][rows] for k in asdict(w))
+
+    @staticmethod
+    def _clear_of_surface(s: Situation, vel: FloatArray) -> np.ndarray:
+        """Candidates after which the vehicle can still level off r below ``min_depth``:
+        climbing at v_z for this step and then while the pitch comes back to level at the
+        turn-rate limit (|θ|/α), it must not rise above min_depth + r. Where the vehicle
+        is already shallower than that, the candidates that do not climb pass."""
+        floor = s.config.min_depth
+        if floor is None:
+            return np.ones(len(vel), dtype=bool)
+        speed = np.maximum(np.linalg.norm(vel, axis=1), 1e-12)
+        climb = np.maximum(-vel[:, 2], 0.0)  # m/s upward (z down)
+        level_time = np.arcsin(np.clip(climb / speed, 0.0, 1.0)) / s.limits.max_turn_rate
+        z_end = s.position[2] - climb * (s.dt + level_time)
+        top = floor + s.safety_radius
+        return (z_end >= top) | ((climb == 0.0) & (s.position[2] < top))
 
     @staticmethod
     def _below_surface(s: Situation, vel: FloatArray) -> np.ndarray:

@@ -37,6 +37,7 @@ class Situation:
     config: ControllerConfig
     dt: float
     checker: LemmaChecker
+    safety_radius: float  # m, r (before any widening for uncertain velocities)
     designated_depth: float | None = None  # m, Sec. 5.3
     explain: bool = False  # a method may return its whole candidate grid in details
 
