@@ -144,7 +144,7 @@ def test_low_confidence_points_get_a_wider_radius():
 def test_points_that_leave_the_field_of_view_are_remembered_fail_safe():
     # fly north past a sphere moving east at 2 m/s; after passing it is behind the sonar.
     # Seen by one or two beams, its track's velocity is known along a normal at best:
-    # memory must widen by what the track does not know (min(2σ_max, max speed) × age)
+    # memory must widen by what the track does not know (min(2σ_n, max speed) × age)
     # so that the true sphere stays inside the widened radius.
     sphere = [
         SphereConfig(shape="sphere", center=(60.0, 25.0, 10.0), radius=10.0, velocity=(0, 2, 0))

@@ -7,13 +7,17 @@ non-collision check uses:
 * every point of the ping, with the velocity of its track;
 * short-term memory: points of the last ``track_memory_time`` seconds that are now
   outside the sonar's field of view (``Sonar.in_field_of_view``), moved with their
-  track's velocity to the ping time. Fail safe: their radius also grows by
-  min(2·σ_max, ``max_obstacle_speed``) × age, σ_max the track's largest velocity
-  standard deviation (any direction: out of view, motion along a surface moves the
-  obstacle too). A track with no velocity estimate yet has v = 0 and σ = prior: its
-  points stay where they were seen, grown by ``max_obstacle_speed`` × age (how far the
-  obstacle can have gone since), never moved with a made-up velocity. Measured before
-  this rule: remembered points of a sphere seen by one or two beams 36 m off it;
+  track's velocity to the ping time. Their radius also grows by
+  min(2·σ_n, ``max_obstacle_speed``) × age, σ_n the velocity standard deviation along
+  the point's surface normal (its fitted normal, else the view direction): as for
+  points in view, motion along a surface does not move it. Measured with σ_max (the
+  largest in any direction) instead: a box seen only on its vertical faces keeps its
+  vertical at the prior, so every remembered point grew by 6 m/s × age (radii to
+  80 m, no safe candidate, 10 of 20 moving-crossing-box episodes collided). A track
+  with no velocity estimate yet has v = 0 and σ = prior along every direction: its
+  points stay where they were seen, grown by ``max_obstacle_speed`` × age, never moved
+  with a made-up velocity (measured before that: remembered points of a sphere seen by
+  one or two beams 36 m off it). ``coast`` (no ping) still grows by σ_max;
 * radius r + min(2·σ_n·``track_widen_time``, r), σ_n the track's velocity standard
   deviation along the point's surface normal. That is the stated assumption for low
   confidence: a newly born track (velocity prior σ = max_obstacle_speed / 2 along every
