@@ -17,7 +17,7 @@ non-collision check uses:
   with no velocity estimate yet has v = 0 and σ = prior along every direction: its
   points stay where they were seen, grown by ``max_obstacle_speed`` × age, never moved
   with a made-up velocity (measured before that: remembered points of a sphere seen by
-  one or two beams 36 m off it). ``coast`` (no ping) still grows by σ_max;
+  one or two beams 36 m off it). ``coast`` (no ping) grows the same way;
 * radius r + min(2·σ_n·``track_widen_time``, r), σ_n the track's velocity standard
   deviation along the point's surface normal. That is the stated assumption for low
   confidence: a newly born track (velocity prior σ = max_obstacle_speed / 2 along every
@@ -31,7 +31,6 @@ memory) is the paper's sonar unless ``use_sonar`` gives another (the simulator d
 from __future__ import annotations
 
 import copy
-import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -154,7 +153,7 @@ class TrackedPerception:
             "assumption": (
                 "points of low-confidence tracks: radius r + min(2σ_n·"
                 f"{self.config.track_widen_time:g} s, r); velocity = track estimate; "
-                "remembered points: radius + min(2σ_max, "
+                "remembered points: radius + min(2σ_n, "
                 f"{self.config.max_obstacle_speed:g} m/s) × age; a track without estimate "
                 "is not moved"
             ),
@@ -180,7 +179,8 @@ class TrackedPerception:
         tracks themselves are left as they are: the next ping predicts over the whole gap);
         its newest points, and its older ones now out of view, are moved on with its
         velocity and widened as memory is: radius r + min(2σ_n·``track_widen_time``, r)
-        + min(2σ_max, ``max_obstacle_speed``) × age, σ from the predicted covariance."""
+        + min(2σ_n, ``max_obstacle_speed``) × age, σ_n along each point's surface normal
+        from the predicted covariance (motion along a surface does not move it)."""
         cfg = self.config
         pts, vel, widen, rank = [], [], [], []
         for tr in self.tracker.tracks:
@@ -188,8 +188,6 @@ class TrackedPerception:
                 continue  # would die at this ping
             kf = copy.deepcopy(tr.kf)
             kf.predict(time - tr.time)
-            sigma = math.sqrt(float(np.linalg.eigvalsh(kf.P)[-1]))
-            speed = min(WIDEN_SIGMAS * sigma, cfg.max_obstacle_speed)
             for i, cloud in enumerate(reversed(tr.clouds)):
                 age = time - cloud.time
                 if age > cfg.track_memory_time:
@@ -205,6 +203,7 @@ class TrackedPerception:
                 pts.append(world[keep])
                 rank.append(i)
                 vel.append(np.broadcast_to(kf.v, (m, 3)))
+                speed = np.minimum(WIDEN_SIGMAS * sig_n, cfg.max_obstacle_speed)
                 widen.append(
                     np.minimum(WIDEN_SIGMAS * sig_n * cfg.track_widen_time, self.safety_radius)
                     + speed * age
