@@ -58,8 +58,9 @@ def test_clusters_are_split_by_the_ray_spacing_rule():
 
 
 @pytest.mark.xfail(
-    reason="measured: wall median 0.007 m/s, cylinder median 0.037 m/s, but only 13 cylinder "
-    "points had > 3 updates in 16 pings (a column of beams on a cylinder fits no primitive)",
+    reason="measured after 095e41a: right where known (wall median 0.003 m/s over 71 points, "
+    "cylinder 0.005 m/s), but only 4 cylinder points had > 3 track updates in the 16 pings "
+    "that also held the wall (the test asks for 20)",
     strict=False,
 )
 def test_wall_and_moving_cylinder_in_one_ping_both_right():
