@@ -14,6 +14,27 @@ keeps points of close surfaces together against the sensor noise. Obstacles are 
 apart only when the gap between them exceeds d_ij: with the paper's 18° beams that is
 0.47 m per metre of range (47 m at 100 m).
 
+Oblique surfaces. A face seen at incidence φ is sampled ρ·Δα / cos φ apart, beyond d_ij
+once φ > 48°. Measured with the dense sonar (128 × 128 beams over 50°, Δα = 0.39°): the
+side of a crossing box at 63–68° off normal, 100–120 m off, split into one cluster per
+column of beams (2 m apart, d_ij = 1.1 m), and the 5 % of missed beams cut columns in
+two; 8–34 clusters per ping, as many tracks, none with a velocity. So points of
+neighbouring beams (directions at most ``NEIGHBOUR_SPACINGS`` · Δα apart: the next beam
+and the one after a missed beam, also diagonally, √5 ≈ 2.24) are joined as well when
+they are on one surface by the range-image rule of Bogoslavskyi & Stachniss (2016): the
+angle β between the segment joining them and the longer beam,
+
+    β = atan2(ρ₂ sin ψ, ρ₁ − ρ₂ cos ψ),  ρ₁ ≥ ρ₂, ψ the angle between the beams,
+
+is at least ``OBLIQUE_BETA`` (10°: surfaces up to 80° off normal incidence; β does not
+depend on ψ, so a missed beam does not change it); a step in range between two objects
+gives a small β. That rule says nothing where the beams are far apart (two obstacles in
+neighbouring 18° beams can show any β), so it joins only points at most
+``OBLIQUE_MAX`` apart: 80° faces at the dense sonar's 120 m range are 4.7 m apart, and
+with the paper's 18° beams d_ij already exceeds it beyond 10.6 m (nothing changes there).
+The neighbours are the ``OBLIQUE_NEIGHBOURS`` nearest directions (21 beams of a square
+grid lie within 2.5 spacings), so memory is O(n).
+
 Clusters are the connected components of that graph (``scipy.sparse.csgraph``).
 
 Dense clouds. A radius graph holds every pair within d: on a dense sonar (128 × 128 or
@@ -32,6 +53,8 @@ by more than the voxel diagonal.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
@@ -46,6 +69,10 @@ EXACT_MAX_POINTS = 2_048  # above: voxel representatives and a k-NN graph (modul
 MAX_REPRESENTATIVES = 4_096
 VOXEL_START = CLUSTER_FLOOR / 2.0  # m
 GRAPH_NEIGHBOURS = 16
+NEIGHBOUR_SPACINGS = 2.5  # beams this many spacings apart are neighbours (module doc)
+OBLIQUE_BETA = np.deg2rad(10.0)  # rad: surfaces up to 80° off normal incidence
+OBLIQUE_MAX = 5.0  # m: the oblique rule joins no points farther apart
+OBLIQUE_NEIGHBOURS = 24  # nearest directions searched per point
 
 
 def voxel_representatives(
@@ -90,16 +117,41 @@ def euclidean_clusters(
     if n == 0:
         return np.empty(0, dtype=np.int64), 0
     ranges = np.linalg.norm(points - sensor, axis=1)
+    oi, oj = oblique_pairs(points, sensor, ranges, ray_spacing)
     if n > EXACT_MAX_POINTS:
-        return _dense_clusters(points, ranges, ray_spacing)
+        return _dense_clusters(points, ranges, ray_spacing, oi, oj)
     pairs = cKDTree(points).query_pairs(
         float(cluster_distance(ranges.max(), ray_spacing)), output_type="ndarray"
     )
     i, j = pairs[:, 0], pairs[:, 1]
     limit = cluster_distance((ranges[i] + ranges[j]) / 2.0, ray_spacing)
     keep = np.linalg.norm(points[i] - points[j], axis=1) <= limit
-    graph = coo_matrix((np.ones(int(keep.sum())), (i[keep], j[keep])), shape=(n, n))
+    i, j = np.concatenate([i[keep], oi]), np.concatenate([j[keep], oj])
+    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
     return _components(graph)
+
+
+def oblique_pairs(
+    points: FloatArray, sensor: FloatArray, ranges: FloatArray, ray_spacing: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(i, j) index pairs of neighbouring beams on one surface (module doc: β rule)."""
+    n = len(points)
+    k = min(OBLIQUE_NEIGHBOURS + 1, n)
+    if k < 2:
+        return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+    u = (points - sensor) / np.maximum(ranges, 1e-9)[:, None]
+    psi_max = NEIGHBOUR_SPACINGS * ray_spacing
+    chord, j = cKDTree(u).query(u, k=k, distance_upper_bound=2.0 * math.sin(psi_max / 2.0))
+    chord, j = chord.reshape(n, k), j.reshape(n, k)
+    i = np.repeat(np.arange(n), k).reshape(n, k)
+    ok = np.isfinite(chord) & (j > i)  # each pair once
+    i, j, chord = i[ok], j[ok], chord[ok]
+    psi = 2.0 * np.arcsin(np.minimum(chord / 2.0, 1.0))
+    far, near = np.maximum(ranges[i], ranges[j]), np.minimum(ranges[i], ranges[j])
+    beta = np.arctan2(near * np.sin(psi), far - near * np.cos(psi))
+    gap = np.linalg.norm(points[i] - points[j], axis=1)
+    keep = (beta >= OBLIQUE_BETA) & (gap <= OBLIQUE_MAX)
+    return i[keep].astype(np.int64), j[keep].astype(np.int64)
 
 
 def _components(graph: coo_matrix) -> tuple[NDArray[np.int64], int]:
@@ -110,7 +162,11 @@ def _components(graph: coo_matrix) -> tuple[NDArray[np.int64], int]:
 
 
 def _dense_clusters(
-    points: FloatArray, ranges: FloatArray, ray_spacing: float
+    points: FloatArray,
+    ranges: FloatArray,
+    ray_spacing: float,
+    oi: NDArray[np.int64],
+    oj: NDArray[np.int64],
 ) -> tuple[NDArray[np.int64], int]:
     """Labels from a k-NN graph on voxel representatives (module docstring)."""
     voxel = VOXEL_START
@@ -131,7 +187,9 @@ def _dense_clusters(
     ok = np.isfinite(d) & (j != i)
     i, j, d = i[ok], j[ok], d[ok]
     keep = d <= cluster_distance((rho[i] + rho[j]) / 2.0, ray_spacing) + slack
-    graph = coo_matrix((np.ones(int(keep.sum())), (i[keep], j[keep])), shape=(m, m))
+    i = np.concatenate([i[keep], inverse[oi]])  # oblique pairs join their voxels
+    j = np.concatenate([j[keep], inverse[oj]])
+    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(m, m))
     rep_labels, count = _components(graph)
     first = np.full(count, len(points))  # each label's first point: its earliest voxel's
     np.minimum.at(first, rep_labels, reps)
