@@ -6,9 +6,14 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
 
 1. predict every track's filter to the ping time;
 2. association cost of cluster c to track k: the median distance from c's points to
-   k's newest cloud moved on to now; gate: the clustering distance at the cluster's
-   range plus three standard deviations of that prediction (velocity std × age);
-   one-to-one assignment by ``scipy.optimize.linear_sum_assignment``;
+   k's newest cloud moved on to now, or from that cloud's points to c if smaller (the
+   part of the obstacle both see: an obstacle coming into view shows more of itself
+   every ping, and the newly seen parts are no offset; measured with the dense sonar:
+   a box first seen as 107 points at the 120 m range, then as 1,645, was 16 m from
+   them by the first median and 3.5 m by the second, beyond the 10 m gate, so it was
+   born again as a track with no velocity); gate: the clustering distance at the
+   cluster's range plus three standard deviations of that prediction (velocity std ×
+   age); one-to-one assignment by ``scipy.optimize.linear_sum_assignment``;
 3. a cluster left over that falls within the gate of a matched track is a fragment of
    it (an oblique wall split by the clustering rule) and joins its measurement; a
    track left over that falls within the gate of a matched cluster is a duplicate and
@@ -218,14 +223,18 @@ class Tracker:
             float(cluster_distance(np.median(ranges[idx]), self.config.ray_spacing))
             for idx in clusters
         ]
+        seen = [points[thin(idx)] for idx in clusters]
+        trees = [cKDTree(q) for q in seen] if self.tracks else []
         for c, tr in enumerate(self.tracks):
             newest = tr.clouds[-1]
-            tree = cKDTree(tr.now(newest, time))
+            moved = tr.now(newest, time)
+            tree = cKDTree(moved)
             age = time - newest.time
             sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1])) * age
-            for r, idx in enumerate(clusters):
-                d, _ = tree.query(points[thin(idx)])
-                cost[r, c] = float(np.median(d))
+            for r, q in enumerate(seen):
+                ahead, _ = tree.query(q)  # cluster -> track
+                back, _ = trees[r].query(moved)  # track -> cluster
+                cost[r, c] = min(float(np.median(ahead)), float(np.median(back)))
                 gate[r, c] = reach[r] + GATE_SIGMAS * sigma
         return cost, gate
 
