@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from evade3d.config import BoxConfig, ControllerConfig, SonarConfig
+from evade3d.perception.registration import fit_surface
 from evade3d.perception.segmentation import euclidean_clusters
 from evade3d.perception.tracked import TrackedPerception, ray_spacing
 from evade3d.perception.tracking import Tracker, TrackerConfig
@@ -72,3 +73,22 @@ def test_an_obstacle_growing_into_view_keeps_its_track():
     second = tracker.step(1.0, sensor, face, np.zeros(len(face), dtype=np.int64), 1)
     assert set(second.tolist()) == set(first.tolist())  # measured before: a new track
     assert len(tracker.tracks) == 1
+
+
+def test_a_box_face_seen_in_two_pings_completes_the_set_of_planes():
+    # a box corner moving at V: face x = 0 in all three pings (a small patch in the
+    # first, as at the sonar's range), face y = 0 only in the last two
+    v = np.array([3.0, -1.0, 0.0])
+    rng = np.random.default_rng(3)
+    clouds, times = [], [0.0, 1.0, 2.0]
+    for t in times:
+        g = np.arange(0.0, 12.0, 0.8)
+        a, z = (m.ravel() for m in np.meshgrid(g, g[:10]))
+        face_x = np.column_stack([np.zeros(a.size), a, z])  # normal x
+        face_y = np.column_stack([a, np.zeros(a.size), z])  # normal y
+        pts = face_x[:13] if t == 0.0 else np.vstack([face_x, face_y])
+        clouds.append(pts + v * t + rng.normal(0.0, 0.05, pts.shape))
+    fit = fit_surface(clouds, times, np.zeros(3), 0.05, max_speed=6.0)
+    assert fit is not None and fit.model == "planes"  # measured before: no fit
+    err = fit.directions.T @ (fit.velocity - v)
+    assert fit.directions.shape[1] == 2 and np.all(np.abs(err) <= 0.1)

@@ -32,7 +32,13 @@ observe get no value at all (``kalman`` then leaves them at the prior).
     information Σ n_i n_iᵀ / σ_i² gives v along the span of the normals (two faces of a
     box: the horizontal; the vertical stays unobserved until a top or bottom is seen).
     The set is accepted by the same residual rule as one primitive (the distance of
-    every point to its nearest plane, ``_scale``: at least 90 % must fit).
+    every point to its nearest plane, ``_scale``: at least 90 % must fit). One face of
+    the set must span ``MIN_CLOUDS`` pings; the others need ``FACE_PINGS`` (2) pings of
+    ``MIN_PLANE_POINTS`` points each. Measured with the dense sonar: a crossing box first
+    seen as a 9–13-point patch of one face at the 120 m range, then on two faces, had
+    its second face in two pings only, so no set and no velocity in the three pings
+    before it left the field of view (the single-face rule's stray point cannot happen
+    with six points in each ping).
 
 A fit needs ``POINTS_PER_PARAMETER`` residuals per parameter: with fewer a wrong shape
 fits within the noise (measured on moving-crossing-box: a box corner taken for a
@@ -67,6 +73,7 @@ WEIGHT_TOLERANCE = 1e-4  # IRLS stops when no Huber weight moves more (measured:
 MAX_PLANES = 3  # faces of a box seen at once, at most
 RANSAC_SAMPLES = 64  # four-point hypotheses per plane
 MIN_PLANE_POINTS = 6
+FACE_PINGS = 2  # pings (of MIN_PLANE_POINTS points each) a further face of a set needs
 POINTS_PER_PARAMETER = 2  # a fit needs at least this many residuals per parameter
 PARAMETERS = {"plane": 4, "cylinder": 5, "sphere": 7}  # (n, u, d); (c, v, R) in 2-D; in 3-D
 P90_TO_SIGMA = 1.645  # 90th percentile of |e| over σ, Gaussian
@@ -265,13 +272,14 @@ class _MovingPlane:
     d: float
     scale: float
     var_u: float
+    pings: int  # distinct ping times of its points
 
     def distance(self, p: FloatArray, tau: FloatArray) -> FloatArray:
         return np.abs(p @ self.n - self.u * tau - self.d)
 
 
 def _moving_plane(
-    p: FloatArray, tau: FloatArray, noise: float, speed: float
+    p: FloatArray, tau: FloatArray, noise: float, speed: float, min_pings: int = MIN_CLOUDS
 ) -> _MovingPlane | None:
     """n the least-variance axis of p after regressing out [τ, 1]; None if not planar or
     the points are of fewer than ``MIN_CLOUDS`` pings (measured: a box's bottom face seen
@@ -286,8 +294,14 @@ def _moving_plane(
     ``speed`` (the known maximum obstacle speed), is added to it: σ_u² + σ_δ²·speed²
     (measured without it: a plane fitted to a column of beams on a moving cylinder, its
     normal 0.01 rad off the horizontal, put 0.25 m/s of false vertical speed in the
-    filter once later fits fixed the horizontal velocity)."""
-    if len(np.unique(tau)) < MIN_CLOUDS or len(p) < MIN_PLANE_POINTS:
+    filter once later fits fixed the horizontal velocity).
+
+    ``min_pings`` below ``MIN_CLOUDS`` (``_planes``, faces after the first): that many
+    pings of at least ``MIN_PLANE_POINTS`` points each are enough (no stray point)."""
+    times, counts = np.unique(tau, return_counts=True)
+    if len(p) < MIN_PLANE_POINTS:
+        return None
+    if len(times) < MIN_CLOUDS and np.count_nonzero(counts >= MIN_PLANE_POINTS) < min_pings:
         return None  # u from fewer pings: one stray point of another ping would set it
     w = np.ones(len(p))
     for _ in range(GN_ITERATIONS):
@@ -308,7 +322,7 @@ def _moving_plane(
     scale = _scale(np.abs(e), noise)
     cov = scale**2 * np.linalg.inv(H)
     var_u = float(cov[2, 2] + (cov[0, 0] + cov[1, 1]) * speed**2)
-    return _MovingPlane(n, float(a @ n), float(b @ n), scale, var_u)
+    return _MovingPlane(n, float(a @ n), float(b @ n), scale, var_u, len(times))
 
 
 def _weighted_line(p: FloatArray, tau: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -391,16 +405,16 @@ def _planes(
         idx = _ransac_plane(p[left], tau[left], bound, rng)
         if idx is None:
             break
-        pl = _moving_plane(p[left[idx]], tau[left[idx]], noise, speed)
+        pl = _moving_plane(p[left[idx]], tau[left[idx]], noise, speed, FACE_PINGS)
         if pl is None:
             break
         near = pl.distance(p[left], tau[left]) <= bound  # refit on the refined inliers
-        pl = _moving_plane(p[left[near]], tau[left[near]], noise, speed) or pl
+        pl = _moving_plane(p[left[near]], tau[left[near]], noise, speed, FACE_PINGS) or pl
         near = pl.distance(p[left], tau[left]) <= bound
         planes.append(pl)
         left = left[~near]
-    if len(planes) < 2:  # one plane is ``_plane``'s, already tried
-        return None
+    if len(planes) < 2 or max(pl.pings for pl in planes) < MIN_CLOUDS:
+        return None  # one plane is ``_plane``'s, already tried; one face spans MIN_CLOUDS
     if len(p) < POINTS_PER_PARAMETER * PARAMETERS["plane"] * len(planes):
         return None
     dist = np.column_stack([pl.distance(p, tau) for pl in planes])
