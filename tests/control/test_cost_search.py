@@ -213,3 +213,18 @@ def test_a_climb_is_taken_only_if_the_vehicle_can_level_off_r_below_the_surface(
     assert CostSearch._clear_of_surface(at(16.0), vel).tolist() == [True, False, True]
     # already within r of it: only what does not climb
     assert CostSearch._clear_of_surface(at(5.0), vel).tolist() == [True, False, False]
+
+
+def test_without_a_safe_candidate_it_still_levels_off_below_the_surface():
+    # a point 4 m ahead: every candidate is unsafe; the goal lies up near the surface,
+    # so progress alone would climb through the surface band
+    q = np.array([0.0, 50.0, 14.0])
+    v = np.array([0.0, 6.0, 0.0])
+    pts = q + np.array([[0.0, 4.0, 0.0]])
+    s = situation(v, pts, np.zeros(3), goal=np.array([0.0, 150.0, 1.0]))
+    s = dataclasses.replace(
+        s, position=q, checker=LemmaChecker(q, pts, s.point_velocities, s.point_radii, 80.0, 100)
+    )
+    d = CostSearch()(s)
+    assert d.branch == "fallback"
+    assert CostSearch._clear_of_surface(s, d.command[None, :])[0]

@@ -7,7 +7,8 @@ and pitch together, and the goal command — and chooses:
 
 1. among the candidates safe over the full horizon (Lemma 1, the same checker as the
    paper), the one of least cost ``J`` (terms below, each about 0..1);
-2. when none is safe, the one that buys the most time: first the least intrusion
+2. when none is safe, the one that buys the most time: among those after which the
+   vehicle can still level off below the surface (if any), first the least intrusion
    into any point's sphere within the next ``ESCAPE_STEPS`` steps (already inside a
    sphere, receding beats approaching), then the latest first predicted conflict
    (time to enter a sphere; radii already widened for velocity uncertainty by
@@ -250,6 +251,7 @@ class CostSearch:
                     -np.round(margin, 6),
                     -t_rank,
                     np.round(intrusion, 3),
+                    ~under,
                     ~wet,
                 )
             )
