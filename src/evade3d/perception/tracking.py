@@ -11,9 +11,13 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    every ping, and the newly seen parts are no offset; measured with the dense sonar:
    a box first seen as 107 points at the 120 m range, then as 1,645, was 16 m from
    them by the first median and 3.5 m by the second, beyond the 10 m gate, so it was
-   born again as a track with no velocity); gate: the clustering distance at the
-   cluster's range plus three standard deviations of that prediction (velocity std ×
-   age); one-to-one assignment by ``scipy.optimize.linear_sum_assignment``;
+   born again as a track with no velocity). Only where the clustering distance is at
+   most ``segmentation.OBLIQUE_MAX``: a coarser cluster may hold several obstacles
+   (the paper's 18° beams join 47 m at 100 m), so a track inside it need not be it
+   (measured, paper sonar, 150 gap episodes: static points with a false speed above
+   0.2 m/s rose from 6.5 to 9.0 % with the rule at every range). Gate: the clustering
+   distance at the cluster's range plus three standard deviations of that prediction
+   (velocity std × age); one-to-one assignment by ``scipy.optimize.linear_sum_assignment``;
 3. a cluster left over that falls within the gate of a matched track is a fragment of
    it (an oblique wall split by the clustering rule) and joins its measurement; a
    track left over that falls within the gate of a matched cluster is a duplicate and
@@ -52,7 +56,7 @@ from evade3d.perception.registration import (
     point_to_plane,
     point_to_point,
 )
-from evade3d.perception.segmentation import cluster_distance
+from evade3d.perception.segmentation import OBLIQUE_MAX, cluster_distance
 
 MODEL_PINGS = 6  # clouds of a track an estimate uses (the newest and five before)
 MAX_TRACK_POINTS = 256  # points of one ping a track stores, at most (module docstring)
@@ -233,8 +237,10 @@ class Tracker:
             sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1])) * age
             for r, q in enumerate(seen):
                 ahead, _ = tree.query(q)  # cluster -> track
-                back, _ = trees[r].query(moved)  # track -> cluster
-                cost[r, c] = min(float(np.median(ahead)), float(np.median(back)))
+                cost[r, c] = float(np.median(ahead))
+                if reach[r] <= OBLIQUE_MAX:  # a resolved cluster: containment is identity
+                    back, _ = trees[r].query(moved)  # track -> cluster
+                    cost[r, c] = min(cost[r, c], float(np.median(back)))
                 gate[r, c] = reach[r] + GATE_SIGMAS * sigma
         return cost, gate
 
