@@ -2,8 +2,9 @@
 
 Measures ``Evader.step`` (perception + decision), for every perception (the default
 configuration's first; ``--perception`` picks one), at 100, 1,024, 16,384 and 65,536 rays
-per ping (10², 32², 128², 256² beams over the paper's 180° × 180° field) for the literal
-``reference`` checker and the ``fast`` one, on pings of the sonar model in a dead-end
+per ping (10², 32², 128², 256² beams over the paper's 180° × 180° field) for every
+checker (the default ``compiled``, ``fast`` and the literal ``reference``; a perception
+that models the sonar is told it, as the simulator does), on pings of the sonar model in a dead-end
 canyon: a wall ahead, walls either side, the seafloor below and a sphere moving across
 (static and moving obstacles). The vehicle hovers 40 m from the wall at 4 m/s ahead so
 that every yaw-only command is blocked and the search runs through Algorithm 2. Also:
@@ -63,23 +64,37 @@ def canyon_obstacles() -> list:
     ]
 
 
+def sonar_config(rays: int):
+    """The bench's sonar: ``rays`` beams (a square) over the paper's field of view."""
+    from evade3d.config import SonarConfig
+
+    side = max(1, round(rays**0.5))
+    return SonarConfig(horizontal_rays=side, vertical_rays=side)
+
+
+def told_the_sonar(evader, rays: int):
+    """``evader`` with its perception told the sonar, as the simulator tells it."""
+    use_sonar = getattr(evader.perception, "use_sonar", None)
+    if use_sonar is not None:
+        use_sonar(sonar_config(rays))
+    return evader
+
+
 def pings(rays: int, count: int, seed: int = 0) -> list:
     """``count`` point clouds, one per second, of a sonar with ``rays`` beams (a square)."""
     import numpy as np
 
-    from evade3d.config import SonarConfig
     from evade3d.sonar import Sonar
     from evade3d.world import World
 
-    side = max(1, round(rays**0.5))
-    sonar = Sonar(SonarConfig(horizontal_rays=side, vertical_rays=side))
+    sonar = Sonar(sonar_config(rays))
     world = World.from_configs(canyon_obstacles())
     rng = np.random.default_rng(seed)
     q = np.array(POSITION)
     return [sonar.ping(world, q, np.pi / 2, 0.0, float(k), rng).points for k in range(count)]
 
 
-def time_steps(clouds: list, implementation: str, perception: str, warmup: int) -> dict:
+def time_steps(clouds: list, implementation: str, perception: str, warmup: int, rays: int) -> dict:
     """Run one Evader over ``clouds``; times of the steps after ``warmup``."""
     import numpy as np
 
@@ -89,6 +104,7 @@ def time_steps(clouds: list, implementation: str, perception: str, warmup: int) 
     evader = Evader(
         VehicleConfig(), ControllerConfig(implementation=implementation, perception=perception)
     )
+    told_the_sonar(evader, rays)
     inner = evader.perception.update
     spent: list[float] = []
 
@@ -122,7 +138,7 @@ def time_steps(clouds: list, implementation: str, perception: str, warmup: int) 
     }
 
 
-def peak_memory_mb(clouds: list, perception: str) -> float:
+def peak_memory_mb(clouds: list, perception: str, rays: int) -> float:
     """Peak traced allocation of one default step (after the warm-up ones) over the baseline."""
     import tracemalloc
 
@@ -131,7 +147,7 @@ def peak_memory_mb(clouds: list, perception: str) -> float:
     from evade3d.config import ControllerConfig, VehicleConfig
     from evade3d.control.controller import Evader
 
-    evader = Evader(VehicleConfig(), ControllerConfig(perception=perception))
+    evader = told_the_sonar(Evader(VehicleConfig(), ControllerConfig(perception=perception)), rays)
     q, v, g = np.array(POSITION), np.array(VELOCITY), np.array(GOAL)
     for k, cloud in enumerate(clouds[:-1]):
         evader.step(float(k), q, v, cloud, g)
@@ -257,7 +273,7 @@ def run(args: argparse.Namespace) -> int:
                 )
     largest = max(args.sizes)
     for perception in perceptions:
-        peak = peak_memory_mb(pings(largest, warmup + 1, seed=1), perception)
+        peak = peak_memory_mb(pings(largest, warmup + 1, seed=1), perception, largest)
         records.append(
             {
                 "measure": "peak_memory_mb",
@@ -297,7 +313,7 @@ def _bench_size(records, clouds, rays, mean_points, perception, repeats, warmup,
             if args.quick and rays > 16_384:
                 continue  # minutes per step
             reps = min(repeats, 2 if args.quick else 5)
-        row = time_steps(clouds[: warmup + reps], impl, perception, warmup)
+        row = time_steps(clouds[: warmup + reps], impl, perception, warmup, rays)
         row = {
             "points": rays,
             "points_mean": mean_points,
