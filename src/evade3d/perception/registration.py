@@ -440,30 +440,39 @@ def _planes(
     )
 
 
+def _moving_ball(
+    q: FloatArray, tau: FloatArray, v0: FloatArray, c0: FloatArray, noise: float
+) -> tuple[FloatArray, FloatArray, float] | None:
+    """‖q − c − v·τ‖ = R in k = len(c0) dimensions (2: a vertical cylinder's section, 3: a
+    sphere), from centre c0 and velocity v0: x = (c, v, R), its covariance and scale;
+    None when the fit fails or R is not in (0, MAX_RADIUS]."""
+    k = len(c0)
+    x = np.concatenate([c0, v0, [0.0]])
+    x[-1] = float(np.median(np.linalg.norm(q - c0 - v0 * tau[:, None], axis=1)))
+
+    def residual(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        d = q - x[:k] - x[k : 2 * k] * tau[:, None]
+        rho = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        u = d / rho[:, None]
+        J = np.column_stack([-u, -u * tau[:, None], -np.ones(len(d))])
+        return rho - x[-1], J
+
+    sol = _gauss_newton(residual, x, noise)
+    if sol is None or not 0.0 < sol[0][-1] <= MAX_RADIUS:
+        return None
+    return sol
+
+
 def _cylinder(
     p: FloatArray, tau: FloatArray, prior: FloatArray, noise: float, newest: FloatArray
 ) -> VelocityFit | None:
     """‖(p − c − v·τ)_xy‖ = R, vertical axis: x = (c_x, c_y, v_x, v_y, R)."""
     xy = p[:, :2]
     c0 = _circle_centre(xy - prior[:2] * tau[:, None])
-    if c0 is None:
+    fit = None if c0 is None else _moving_ball(xy, tau, prior[:2], c0, noise)
+    if fit is None:
         return None
-    x = np.array([c0[0], c0[1], prior[0], prior[1], 0.0])
-    x[4] = float(np.median(np.linalg.norm(xy - x[:2] - x[2:4] * tau[:, None], axis=1)))
-
-    def residual(x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        d = xy - x[:2] - x[2:4] * tau[:, None]
-        rho = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
-        u = d / rho[:, None]
-        J = np.column_stack([-u, -u * tau[:, None], -np.ones(len(d))])
-        return rho - x[4], J
-
-    sol = _gauss_newton(residual, x, noise)
-    if sol is None:
-        return None
-    x, cov, scale = sol
-    if not 0.0 < x[4] <= MAX_RADIUS:
-        return None
+    x, cov, scale = fit
     lam, vec = _observable_cov(cov[2:4, 2:4])
     dirs = np.vstack([vec, np.zeros((1, vec.shape[1]))])
     v = np.array([x[2], x[3], prior[2]])
@@ -487,24 +496,10 @@ def _sphere(
     if len(p) < 8:
         return None
     c0 = _sphere_centre(p - prior * tau[:, None])
-    if c0 is None:
+    fit = None if c0 is None else _moving_ball(p, tau, prior, c0, noise)
+    if fit is None:
         return None
-    x = np.concatenate([c0, prior, [0.0]])
-    x[6] = float(np.median(np.linalg.norm(p - c0 - prior * tau[:, None], axis=1)))
-
-    def residual(x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        d = p - x[:3] - x[3:6] * tau[:, None]
-        rho = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
-        u = d / rho[:, None]
-        J = np.column_stack([-u, -u * tau[:, None], -np.ones(len(d))])
-        return rho - x[6], J
-
-    sol = _gauss_newton(residual, x, noise)
-    if sol is None:
-        return None
-    x, cov, scale = sol
-    if not 0.0 < x[6] <= MAX_RADIUS:
-        return None
+    x, cov, scale = fit
     lam, vec = _observable_cov(cov[3:6, 3:6])
     d = newest - x[:3]
     return VelocityFit(
