@@ -6,10 +6,10 @@ import pytest
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control.controller import Evader
 from evade3d.control.cost_search import CostSearch, conflict_times, representatives
-from evade3d.control.limits import VehicleLimits, limit_violations, speed_window, turn_limit
+from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.control.safety import LemmaChecker
-from evade3d.control.situation import Situation
-from evade3d.geometry import yaw_pitch
+
+from ..situations import make_situation
 
 VEH = VehicleConfig()
 LIM = VehicleLimits.from_config(VEH)
@@ -21,27 +21,8 @@ GOAL = np.array([0.0, 500.0, 10.0])
 def situation(v, pts, vo, radius=10.0, horizon=80.0, goal=GOAL, cfg=CFG):
     n = len(pts)
     vo = np.broadcast_to(np.asarray(vo, float), (n, 3)).copy()
-    radii = np.full(n, radius)
-    psi, theta = yaw_pitch(v)
-    return Situation(
-        time=0.0,
-        position=Q,
-        velocity=v,
-        goal=goal,
-        points=pts,
-        point_velocities=vo,
-        point_radii=radii,
-        psi=psi,
-        theta=theta,
-        window=speed_window(np.linalg.norm(v), LIM, 1.0),
-        turn_limit=turn_limit(LIM, 1.0),
-        horizon=horizon,
-        depth_preference=0,
-        limits=LIM,
-        config=cfg,
-        dt=1.0,
-        checker=LemmaChecker(Q, pts, vo, radii, horizon, 100),
-        safety_radius=radius,
+    return make_situation(
+        Q, v, goal, pts, vo, np.full(n, radius), LIM, cfg, safety_radius=radius, horizon=horizon
     )
 
 

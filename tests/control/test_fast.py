@@ -13,11 +13,11 @@ from evade3d.control.fast import FastChecker
 from evade3d.control.limits import VehicleLimits, speed_window
 from evade3d.control.safety import LemmaChecker
 from evade3d.control.search import algorithm1_candidates, algorithm2_candidates
-from evade3d.control.situation import Situation
 from evade3d.control.thinning import thin_cloud
-from evade3d.geometry import yaw_pitch
 from evade3d.sonar import Sonar
 from evade3d.world import World
+
+from ..situations import make_situation
 
 PROBLEMS = 1000
 EXACT = pytest.mark.parametrize("checker", [FastChecker, CompiledChecker], ids=["fast", "compiled"])
@@ -85,27 +85,19 @@ def _problem(rng, i):
 
 def _situation(problem, checker_type, dt=1.0):
     q, v, pts, vel, radii, limits, config, goal = problem
-    horizon = config.horizon_steps * dt
-    psi, theta = yaw_pitch(v)
-    return Situation(
-        time=0.0,
-        position=q,
-        velocity=v,
-        goal=goal,
-        points=pts,
-        point_velocities=vel,
-        point_radii=radii,
-        psi=psi,
-        theta=theta,
-        window=speed_window(float(np.linalg.norm(v)), limits, dt),
-        turn_limit=limits.max_turn_rate * dt,
-        horizon=horizon,
-        depth_preference=int(np.sign(q[0])) if q[1] > 0 else 0,
-        limits=limits,
-        config=config,
-        dt=dt,
-        checker=checker_type(q, pts, vel, radii, horizon, config.max_collision_count),
+    return make_situation(
+        q,
+        v,
+        goal,
+        pts,
+        vel,
+        radii,
+        limits,
+        config,
+        checker_type,
         safety_radius=float(radii.min()) if len(radii) else 10.0,
+        dt=dt,
+        depth_preference=int(np.sign(q[0])) if q[1] > 0 else 0,
     )
 
 

@@ -13,9 +13,10 @@ from hypothesis import strategies as st
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control import controller as ctl
 from evade3d.control.controller import Evader
-from evade3d.control.limits import VehicleLimits, limit_violations, speed_window, turn_limit
+from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.control.situation import Situation
-from evade3d.geometry import yaw_pitch
+
+from ..situations import make_situation
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 IMPLEMENTATIONS = sorted(ctl.CHECKERS)
@@ -57,31 +58,12 @@ def random_problem(rng: np.random.Generator, veh: VehicleConfig, absurd: bool = 
 
 
 def situation(rng, veh, cfg, q, v, pts, goal, impl) -> Situation:
-    lim = VehicleLimits.from_config(veh)
     n = len(pts)
     vo = rng.normal(size=(n, 3)) * rng.uniform(0, 4)
     radii = np.full(n, veh.safety_radius)
-    psi, theta = yaw_pitch(v)
-    horizon = cfg.horizon_steps * 1.0
-    return Situation(
-        time=0.0,
-        position=q,
-        velocity=v,
-        goal=goal,
-        points=pts,
-        point_velocities=vo,
-        point_radii=radii,
-        psi=psi,
-        theta=theta,
-        window=speed_window(float(np.linalg.norm(v)), lim, 1.0),
-        turn_limit=turn_limit(lim, 1.0),
-        horizon=horizon,
-        depth_preference=0,
-        limits=lim,
-        config=cfg,
-        dt=1.0,
-        checker=ctl.CHECKERS[impl](q, pts, vo, radii, horizon, cfg.max_collision_count),
-        safety_radius=veh.safety_radius,
+    lim = VehicleLimits.from_config(veh)
+    return make_situation(
+        q, v, goal, pts, vo, radii, lim, cfg, ctl.CHECKERS[impl], safety_radius=veh.safety_radius
     )
 
 
