@@ -222,7 +222,7 @@ class CostSearch:
             rows = rows[under[rows]]
             safe[rows] = s.checker.safe_mask(vel[rows])
             self._score(
-                s, vel, safe[rows], rows, (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
+                s, vel, rows[safe[rows]], (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
             )
             lo, batch = lo + batch, min(2 * batch, _MAX_BATCH)
             found = cost[safe]
@@ -240,9 +240,7 @@ class CostSearch:
                 s.points, s.point_velocities, s.point_radii, 4 * self.max_representatives
             )
             every = np.arange(n)
-            self._score(
-                s, vel, np.ones(n, dtype=bool), every, reps, terms, cost, (ttc, margin, intrusion)
-            )
+            self._score(s, vel, every, reps, terms, cost, (ttc, margin, intrusion))
             t_rank = np.round(np.minimum(ttc, s.horizon), 6)
             order = np.lexsort(
                 (
@@ -285,7 +283,6 @@ class CostSearch:
             self._score(
                 s,
                 vel,
-                np.ones(len(unscored), bool),
                 unscored,
                 (pts, pvel, prad),
                 {**terms, "clearance": terms["clearance"].copy()},
@@ -310,15 +307,13 @@ class CostSearch:
         self,
         s: Situation,
         vel: FloatArray,
-        wanted: np.ndarray,
         rows: np.ndarray,
         reps: tuple[FloatArray, FloatArray, FloatArray],
         terms: dict[str, FloatArray],
         cost: FloatArray,
         out: tuple[FloatArray, FloatArray, FloatArray],
     ) -> None:
-        """Conflict times, clearance and cost J of ``rows[wanted]``, written in place."""
-        rows = rows[wanted]
+        """Conflict times, clearance and cost J of the candidates ``rows``, in place."""
         if len(rows) == 0:
             return
         ttc, margin, intrusion = out
