@@ -119,3 +119,85 @@ def conflict_times(
                 if enter <= horizon:
                     t_first = min(t_first, enter)
         ttc[i], margin[i], intrusion[i] = t_first, low, deep
+
+
+@_jit
+def bounds(points):
+    """The (3,) minimum and maximum of (n, 3) points, in one pass."""
+    low = points[0].copy()
+    high = points[0].copy()
+    for i in range(1, points.shape[0]):
+        for a in range(3):
+            x = points[i, a]
+            if x < low[a]:
+                low[a] = x
+            elif x > high[a]:
+                high[a] = x
+    return low, high
+
+
+@_jit
+def voxel_ids(points, low, h, ids, limit):
+    """Write each point's voxel (side ``h`` from ``low``) to ``ids``, voxels numbered in
+    order of first appearance, and return the number of voxels: one pass over a hash
+    table. Stops once there are more than ``limit`` (``ids`` then incomplete)."""
+    n = points.shape[0]
+    size = 2
+    while size < 2 * min(n, limit + 1):
+        size *= 2
+    slot_voxel = np.full(size, -1, dtype=np.int64)
+    slot_key = np.empty((size, 3), dtype=np.int64)
+    count = 0
+    for i in range(n):
+        a = np.int64(np.floor((points[i, 0] - low[0]) / h))
+        b = np.int64(np.floor((points[i, 1] - low[1]) / h))
+        c = np.int64(np.floor((points[i, 2] - low[2]) / h))
+        s = ((a * 73856093) ^ (b * 19349663) ^ (c * 83492791)) & (size - 1)
+        while True:
+            v = slot_voxel[s]
+            if v < 0:
+                if count == limit:
+                    return count + 1
+                slot_voxel[s] = count
+                slot_key[s, 0], slot_key[s, 1], slot_key[s, 2] = a, b, c
+                ids[i] = count
+                count += 1
+                break
+            if slot_key[s, 0] == a and slot_key[s, 1] == b and slot_key[s, 2] == c:
+                ids[i] = v
+                break
+            s = (s + 1) & (size - 1)
+    return count
+
+
+@_jit
+def nearest_to_centroid(points, ids, count):
+    """(count,) index of the point of each voxel nearest its voxel's centroid (ties: the
+    first in input order), and the largest distance from a point to its voxel's."""
+    total = np.zeros((count, 3))
+    members = np.zeros(count)
+    for i in range(points.shape[0]):
+        v = ids[i]
+        total[v, 0] += points[i, 0]
+        total[v, 1] += points[i, 1]
+        total[v, 2] += points[i, 2]
+        members[v] += 1.0
+    best = np.full(count, np.inf)
+    keep = np.empty(count, dtype=np.int64)
+    for i in range(points.shape[0]):
+        v = ids[i]
+        d0 = points[i, 0] - total[v, 0] / members[v]
+        d1 = points[i, 1] - total[v, 1] / members[v]
+        d2 = points[i, 2] - total[v, 2] / members[v]
+        off = d0 * d0 + d1 * d1 + d2 * d2
+        if off < best[v]:
+            best[v] = off
+            keep[v] = i
+    spread = 0.0
+    for i in range(points.shape[0]):
+        k = keep[ids[i]]
+        d0 = points[i, 0] - points[k, 0]
+        d1 = points[i, 1] - points[k, 1]
+        d2 = points[i, 2] - points[k, 2]
+        spread = max(spread, np.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
+    return keep, spread

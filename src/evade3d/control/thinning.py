@@ -1,13 +1,15 @@
 """Conservative voxel downsampling of clouds too large to check point by point.
 
 A cloud of more than ``MAX_POINTS`` points (a 10^6-point ping, say) is thinned before
-perception: one point is kept per voxel (the first in beam order) and the near-collision
-radius of every kept point is widened by the largest distance from a kept point to the
-points it stands for (at most the voxel diagonal). Any point p within r of a segment has
+perception: one point is kept per voxel (the one nearest the voxel's centroid; kept points
+stay in beam order) and the near-collision radius of every kept point is widened by the
+largest distance from a kept point to the points it stands for (at most the voxel
+diagonal). Any point p within r of a segment has
 its kept point k within r + inflation of it, so a command safe for the thinned cloud is
 safe for the full one (Lemma 1 is never weakened, only made stricter). The voxel side is
-the smallest found that keeps at most ``MAX_POINTS`` points. Clouds at or under the limit
-pass through untouched, so the exact checkers see every point.
+the smallest found that keeps at most ``MAX_POINTS`` points; each voxel size tried costs
+one pass over the points (``_kernels.voxel_ids``, a hash table). Clouds at or under the
+limit pass through untouched, so the exact checkers see every point.
 """
 
 from __future__ import annotations
@@ -17,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from evade3d.geometry import FloatArray, unique_rows
+from evade3d.geometry import FloatArray
 
 MAX_POINTS = 65_536  # the bench's largest ping; beyond it the cloud is thinned
 _SEARCH_STEPS = 6  # voxel sizes tried
+_COUNT_LIMIT = 4  # counts above 4 x max_points (> 3.85 x) all scale h by 2
 
 
 @dataclass(frozen=True)
@@ -39,12 +42,16 @@ def thin_cloud(points: FloatArray, max_points: int = MAX_POINTS) -> tuple[FloatA
     n = len(points)
     if n <= max_points:
         return points, Thinning()
-    low = points.min(axis=0)
-    extent = np.maximum(points.max(axis=0) - low, 1e-9)
+    from evade3d.control import _kernels  # numba: imported on first use only
+
+    low, high = _kernels.bounds(points)
+    extent = np.maximum(high - low, 1e-9)
     h = float(np.prod(extent) / max_points) ** (1.0 / 3.0)  # fills the box: too coarse
     fits, too_fine = None, None  # smallest voxel known to fit, largest known not to
+    voxel = np.empty(n, dtype=np.int64)
     for _ in range(_SEARCH_STEPS):
-        k = _voxel_count(points, low, h)
+        # counted up to the first count whose step below is clipped at 2
+        k = _kernels.voxel_ids(points, low, h, voxel, _COUNT_LIMIT * max_points)
         if k <= max_points:
             fits = h if fits is None else min(fits, h)
             if k >= 0.85 * max_points:
@@ -57,64 +64,22 @@ def thin_cloud(points: FloatArray, max_points: int = MAX_POINTS) -> tuple[FloatA
             h *= float(np.clip((k / max_points) ** 0.5 * 1.02, 0.5, 2.0))
     while fits is None:  # not reached in practice: grow until it fits
         h *= 2.0
-        if _voxel_count(points, low, h) <= max_points:
+        if _kernels.voxel_ids(points, low, h, voxel, max_points) <= max_points:
             fits = h
     h = fits
-    keep, inverse = _voxel_first(points, low, h)
-    kept = points[keep]
-    spread = float(np.linalg.norm(points - kept[inverse], axis=1).max())
+    count = _kernels.voxel_ids(points, low, h, voxel, max_points)
+    keep, spread = _kernels.nearest_to_centroid(points, voxel, count)
+    by_input = np.argsort(keep)  # kept points in beam order
+    rank = np.empty(count, dtype=np.int64)
+    rank[by_input] = np.arange(count)
+    kept = points[keep[by_input]]
     inflation = spread * (1.0 + 1e-9) + 1e-9
     details = {
         "thinned": {
             "points_in": n,
-            "points_kept": len(keep),
+            "points_kept": len(kept),
             "voxel_m": h,
             "radius_inflation_m": inflation,
         }
     }
     return kept, Thinning(inflation, details)
-
-
-def _voxel_keys(points: FloatArray, low: FloatArray, h: float) -> np.ndarray:
-    """(n,) int64 voxel key, or (n, 3) voxel indices when the key would overflow."""
-    vox = np.floor((points - low) / h).astype(np.int64)
-    span = vox.max(axis=0) + 1
-    if float(np.prod(span.astype(float))) < 2.0**62:
-        return (vox[:, 0] * span[1] + vox[:, 1]) * span[2] + vox[:, 2]
-    return vox
-
-
-def _voxel_count(points: FloatArray, low: FloatArray, h: float) -> int:
-    key = _voxel_keys(points, low, h)
-    if key.ndim == 2:
-        return len(unique_rows(key)[0])
-    key = np.sort(key)
-    return int(np.count_nonzero(key[1:] != key[:-1])) + 1
-
-
-def _voxel_first(points: FloatArray, low: FloatArray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Index of the first point of every occupied voxel (in input order), and the kept
-    row of each point."""
-    key = _voxel_keys(points, low, h)
-    if key.ndim == 2:
-        key = unique_rows(key)[1]
-    order = np.argsort(key, kind="stable")
-    sorted_key = key[order]
-    new = np.r_[True, sorted_key[1:] != sorted_key[:-1]]
-    starts = np.flatnonzero(new)
-    sizes = np.diff(np.r_[starts, len(key)])
-    p = points[order]
-    centroid = np.add.reduceat(p, starts, axis=0) / sizes[:, None]
-    voxel_sorted = np.cumsum(new) - 1
-    off = np.einsum("ij,ij->i", p - centroid[voxel_sorted], p - centroid[voxel_sorted])
-    # the point nearest its voxel's centroid stands for the voxel (ties: the first)
-    is_min = off == np.minimum.reduceat(off, starts)[voxel_sorted]
-    at = np.flatnonzero(is_min)
-    nearest = at[np.r_[True, voxel_sorted[at[1:]] != voxel_sorted[at[:-1]]]]
-    first = order[nearest]
-    voxel = np.empty(len(key), dtype=np.int64)
-    voxel[order] = voxel_sorted
-    rank = np.empty(len(first), dtype=np.int64)  # kept points in beam order
-    by_input = np.argsort(first)
-    rank[by_input] = np.arange(len(first))
-    return first[by_input], rank[voxel]

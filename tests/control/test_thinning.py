@@ -1,0 +1,66 @@
+"""The voxel kernels behind ``thinning.thin_cloud``, against numpy oracles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from evade3d.control import _kernels
+from evade3d.control.thinning import thin_cloud
+
+
+def _cloud(seed: int, n: int = 20_000) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.normal(size=(n, 3)) * [30.0, 10.0, 5.0] + [0.0, 80.0, 40.0]
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("h", [0.3, 1.0, 7.0])
+def test_voxel_ids_partition_the_points_as_the_voxel_indices_do(seed, h):
+    pts = _cloud(seed)
+    low = pts.min(axis=0)
+    ids = np.empty(len(pts), dtype=np.int64)
+    count = _kernels.voxel_ids(pts, low, h, ids, len(pts))
+    vox = np.floor((pts - low) / h).astype(np.int64)
+    _, first, oracle = np.unique(vox, axis=0, return_index=True, return_inverse=True)
+    assert count == len(first)
+    # numbered by first appearance: relabel the oracle the same way
+    relabel = np.empty(len(first), dtype=np.int64)
+    relabel[np.argsort(first)] = np.arange(len(first))
+    np.testing.assert_array_equal(ids, relabel[oracle.ravel()])
+
+
+def test_voxel_ids_stop_past_the_limit():
+    pts = _cloud(0)
+    low = pts.min(axis=0)
+    ids = np.empty(len(pts), dtype=np.int64)
+    full = _kernels.voxel_ids(pts, low, 0.5, ids, len(pts))
+    assert full > 1_000
+    assert _kernels.voxel_ids(pts, low, 0.5, ids, 1_000) == 1_001
+    assert _kernels.voxel_ids(pts, low, 0.5, ids, full) == full
+
+
+def test_the_kept_point_is_the_nearest_to_its_voxel_centroid():
+    pts = _cloud(4)
+    low = pts.min(axis=0)
+    ids = np.empty(len(pts), dtype=np.int64)
+    count = _kernels.voxel_ids(pts, low, 2.0, ids, len(pts))
+    keep, spread = _kernels.nearest_to_centroid(pts, ids, count)
+    for v in range(0, count, 97):
+        members = np.flatnonzero(ids == v)
+        off = np.sum((pts[members] - pts[members].mean(axis=0)) ** 2, axis=1)
+        assert ids[keep[v]] == v
+        assert off[members == keep[v]][0] <= off.min() + 1e-9
+    assert spread == pytest.approx(np.linalg.norm(pts - pts[keep[ids]], axis=1).max())
+    assert spread <= 2.0 * np.sqrt(3.0)
+
+
+def test_every_point_has_a_kept_point_within_the_inflation():
+    pts = _cloud(5, n=200_000)
+    kept, thinning = thin_cloud(pts, max_points=5_000)
+    assert 2_500 <= len(kept) <= 5_000  # fits, and not needlessly coarse
+    from scipy.spatial import cKDTree
+
+    gap, _ = cKDTree(kept).query(pts)
+    assert gap.max() <= thinning.inflation
+    assert thinning.details["thinned"]["points_kept"] == len(kept)
