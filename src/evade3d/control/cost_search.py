@@ -171,6 +171,7 @@ class CostSearch:
         self, weights: CostWeights | None = None, max_representatives: int = REPRESENTATIVES
     ) -> None:
         self.weights = weights or CostWeights()
+        self._weighted = tuple(asdict(self.weights).items())  # (term, weight), J's order
         self.max_representatives = max_representatives
         self._side = 0  # +1 starboard, −1 port, 0 none
 
@@ -203,11 +204,10 @@ class CostSearch:
         under = wet & self._clear_of_surface(s, vel)  # the surface as a boundary (Lemma 1)
         goal_safe = bool(under[0] and s.checker.safe_mask(vel[:1])[0])
         terms = self._terms(s, vel, yaw_off, not goal_safe)
-        w = self.weights
         # every term but clearance is known before any point is looked at, and
         # clearance >= 0: candidates are checked in order of that lower bound on J, and
         # the search stops once the bound exceeds the runner-up's cost
-        bound = sum(getattr(w, k) * terms[k] for k in asdict(w) if k != "clearance")
+        bound = sum(wk * terms[k] for k, wk in self._weighted if k != "clearance")
         safe = np.zeros(n, dtype=bool)
         ttc, margin, intrusion = (np.full(n, np.nan) for _ in range(3))
         terms["clearance"] = np.full(n, np.nan)
@@ -274,7 +274,7 @@ class CostSearch:
         details = {
             "chosen": explain(best),
             "runner_up": explain(runner),
-            "weights": asdict(w),
+            "weights": dict(self._weighted),
             "side": self._side,
         }
         if s.explain:  # the unsafe candidates' scores too, for the figure only
@@ -329,8 +329,7 @@ class CostSearch:
             terms["clearance"][rows] = np.clip(1.0 - margin[rows] / s.point_radii.min(), 0.0, None)
         else:
             terms["clearance"][rows] = 0.0
-        w = self.weights
-        cost[rows] = sum(getattr(w, k) * terms[k][rows] for k in asdict(w))
+        cost[rows] = sum(wk * terms[k][rows] for k, wk in self._weighted)
 
     @staticmethod
     def _clear_of_surface(s: Situation, vel: FloatArray) -> np.ndarray:
