@@ -4,13 +4,15 @@ Measures ``Evader.step`` (perception + decision), for every perception (the defa
 configuration's first; ``--perception`` picks one), at 100, 1,024, 16,384 and 65,536 rays
 per ping (10², 32², 128², 256² beams over the paper's 180° × 180° field) for every
 checker (the default ``compiled``, ``fast`` and the literal ``reference``; a perception
-that models the sonar is told it, as the simulator does), on pings of the sonar model in a dead-end
-canyon: a wall ahead, walls either side, the seafloor below and a sphere moving across
-(static and moving obstacles). The vehicle hovers 40 m from the wall at 4 m/s ahead so
-that every yaw-only command is blocked and the search runs through Algorithm 2. Also:
-each paper scenario end to end (no figures) beside the paper's MATLAB times, the peak
-memory of one step at the largest size over the process baseline (tracemalloc) and the
-cold time of ``import evade3d`` + ``evade3d --version`` (fresh interpreters).
+that models the sonar is told it, as the simulator does; ``--sizes 1000000`` times a
+ping that the controller thins to at most 65,536 points first, without the reference),
+on pings of the sonar model in a dead-end canyon: a wall ahead, walls either side, the
+seafloor below and a sphere moving across (static and moving obstacles). The vehicle
+hovers 40 m from the wall at 4 m/s ahead so that every yaw-only command is blocked and
+the search runs through Algorithm 2. Also: each paper scenario end to end (no figures)
+beside the paper's MATLAB times, the peak memory of one step at the largest size over
+the process baseline (tracemalloc) and the cold time of ``import evade3d`` +
+``evade3d --version`` (fresh interpreters).
 
 Only the standard library is imported here until the command runs.
 """
@@ -306,12 +308,14 @@ def implementations() -> list[str]:
 
 def _bench_size(records, clouds, rays, mean_points, perception, repeats, warmup, args) -> None:
     """Time one size with one perception, every checker; append records, print rows."""
+    from evade3d.control.thinning import MAX_POINTS
+
     by_impl = {}
     for impl in implementations():
         reps = repeats
         if impl == "reference" and rays > 4096:
-            if args.quick and rays > 16_384:
-                continue  # minutes per step
+            if (args.quick and rays > 16_384) or rays > MAX_POINTS:
+                continue  # minutes per step (above MAX_POINTS it checks a thinned cloud)
             reps = min(repeats, 2 if args.quick else 5)
         row = time_steps(clouds[: warmup + reps], impl, perception, warmup, rays)
         row = {
