@@ -46,3 +46,109 @@ def test_sixty_thousand_points_with_the_coarse_spacing_finish():
     pts = np.vstack([_wall(rng, 60_000, 40.0, -60, 60)])
     labels, k = euclidean_clusters(pts, SENSOR, COARSE)
     assert labels.shape == (60_000,) and k >= 1
+
+
+def _grid_directions(rows, cols, fov_deg):
+    """(rows·cols, 3) unit beam directions of a sonar (beam order) and its config."""
+    from evade3d.config import SonarConfig
+    from evade3d.sonar import Sonar
+
+    cfg = SonarConfig(
+        horizontal_fov_deg=fov_deg,
+        vertical_fov_deg=fov_deg,
+        horizontal_rays=cols,
+        vertical_rays=rows,
+    )
+    return Sonar(cfg).directions_body, cfg
+
+
+def test_grid_neighbours_are_the_direction_knn_away_from_the_border():
+    from evade3d.perception.segmentation import (
+        NEIGHBOUR_SPACINGS,
+        BeamGrid,
+        _direction_neighbours,
+        grid_neighbours,
+    )
+
+    rows, cols = 24, 32
+    u, cfg = _grid_directions(rows, cols, 40.0)
+    bound = 2.0 * np.sin(NEIGHBOUR_SPACINGS * np.deg2rad(40.0 / 24) / 2.0)
+    knn = set(zip(*[a.tolist() for a in _direction_neighbours(u, bound)], strict=True))
+    pairs = grid_neighbours(BeamGrid(rows, cols, np.arange(len(u))))
+    grid = set(zip(*[a.tolist() for a in pairs], strict=True))
+    row, col = np.divmod(np.arange(len(u)), cols)
+    inner = (row >= 2) & (row < rows - 2) & (col >= 2) & (col < cols - 2)
+    assert len(grid) > 3 * len(u)
+    # a beam with all 8 neighbours present: its k-NN is its 8-neighbourhood
+    assert {p for p in knn if inner[p[0]]} == {p for p in grid if inner[p[0]]}
+    assert all(a < b for a, b in grid)
+
+
+def test_grid_neighbours_step_over_a_missed_beam():
+    from evade3d.perception.segmentation import BeamGrid, grid_neighbours
+
+    rows, cols = 5, 5
+    present = np.array([c for c in range(25) if c != 12])  # the centre beam missed
+    i, j = grid_neighbours(BeamGrid(rows, cols, present))
+    pairs = {(int(present[a]), int(present[b])) for a, b in zip(i, j, strict=True)}
+    assert {(11, 13), (7, 17), (6, 18), (8, 16)} <= pairs  # across the missed beam
+    assert (0, 1) in pairs and (0, 6) in pairs and (0, 2) not in pairs
+
+
+def test_grid_neighbours_keep_the_first_point_of_a_shared_beam():
+    from evade3d.perception.segmentation import BeamGrid, grid_neighbours
+
+    i, j = grid_neighbours(BeamGrid(3, 3, np.array([0, 1, 1, 4])))
+    assert set(zip(i.tolist(), j.tolist(), strict=True)) == {(0, 1), (0, 3), (1, 3)}
+
+
+def test_beam_grid_of_a_ping_is_its_beams():
+    from evade3d.config import BoxConfig
+    from evade3d.perception.segmentation import BeamGrid
+    from evade3d.sonar import Sonar
+    from evade3d.world import World
+
+    _, cfg = _grid_directions(64, 64, 50.0)
+    world = World.from_configs(
+        [BoxConfig(shape="box", center=(60.0, 0.0, 0.0), size=(10.0, 80.0, 80.0))]
+    )
+    q, psi, theta = np.array([1.0, 2.0, 3.0]), 0.3, -0.1
+    ping = Sonar(cfg).ping(world, q, psi, theta, 0.0, np.random.default_rng(0))
+    assert len(ping.points) > 1000
+    beams = BeamGrid.of_points(cfg, ping.points, q, psi, theta)
+    assert np.array_equal(beams.cell, ping.ray_ids)
+
+
+def test_components_are_numbered_by_first_point():
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from evade3d.perception.segmentation import _components
+
+    rng = np.random.default_rng(3)
+    n = 500
+    i, j = rng.integers(0, n, 300), rng.integers(0, n, 300)
+    labels, k = _components(n, i, j)
+    k_ref, raw = connected_components(coo_matrix((np.ones(300), (i, j)), shape=(n, n)))
+    _, first = np.unique(raw, return_index=True)
+    assert k == k_ref
+    assert np.array_equal(labels, np.argsort(np.argsort(first))[raw])
+
+
+def test_clusters_with_the_beam_grid_match_the_knn_on_an_oblique_face():
+    from evade3d.config import BoxConfig
+    from evade3d.perception.segmentation import BeamGrid
+    from evade3d.perception.tracked import ray_spacing
+    from evade3d.sonar import Sonar
+    from evade3d.world import World
+
+    _, cfg = _grid_directions(128, 128, 50.0)
+    box = BoxConfig(shape="box", center=(60.0, 110.0, 10.0), size=(30.0, 30.0, 11.0))
+    q = np.array([0.0, 0.0, 10.0])
+    world = World.from_configs([box])
+    ping = Sonar(cfg).ping(world, q, np.pi / 2, 0.0, 0.0, np.random.default_rng(0))
+    beams = BeamGrid.of_points(cfg, ping.points, q, np.pi / 2, 0.0)
+    knn, k_knn = euclidean_clusters(ping.points, q, ray_spacing(cfg))
+    grid, k_grid = euclidean_clusters(ping.points, q, ray_spacing(cfg), beams)
+    assert k_knn == k_grid == 1  # the side at 60-70 deg off normal: one cluster either way
+    assert np.array_equal(knn, grid)

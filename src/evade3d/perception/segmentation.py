@@ -32,13 +32,17 @@ gives a small β. That rule says nothing where the beams are far apart (two obst
 neighbouring 18° beams can show any β), so it joins only points at most
 ``OBLIQUE_MAX`` apart: 80° faces at the dense sonar's 120 m range are 4.7 m apart, and
 with the paper's 18° beams d_ij already exceeds it beyond 10.6 m (nothing changes there).
-The neighbours are the ``OBLIQUE_NEIGHBOURS`` = 8 nearest directions within 2.5 spacings:
-the 8-neighbourhood of a beam on a full grid, and beams two spacings off where one is
-missed (a missed beam cannot split an 8-connected grid). 24 neighbours (all beams within
-2.5 spacings) cost 2.6x the time at 37,000 points; paired on 200 dense-sonar episodes
-the outcomes were the same (199 goals, 1 collision either way; 3 clearances differ).
+The sonar's beams lie on a regular (elevation, azimuth) grid, so the neighbours are
+found on it (``BeamGrid``: each point's beam from its direction in the body frame): the
+8-neighbourhood of a beam, and along each of its 8 directions the beam after a missed
+one (a missed beam cannot split an 8-connected grid), all within 2.5 spacings. Points of
+no known beam take the ``OBLIQUE_NEIGHBOURS`` = 8 nearest directions within 2.5
+spacings instead (a k-D tree; on a full grid away from its border the same pairs, and
+3–7x the time). 24 neighbours (all beams within 2.5 spacings) cost 2.6x the time of 8 at
+37,000 points; paired on 200 dense-sonar episodes the outcomes were the same (199 goals,
+1 collision either way; 3 clearances differ).
 
-Clusters are the connected components of that graph (``scipy.sparse.csgraph``).
+Clusters are the connected components of that graph (union–find, ``_kernels``).
 
 Dense clouds. A radius graph holds every pair within d: on a dense sonar (128 × 128 or
 more beams) clustered with a coarse Δα (the paper's 18° when the sonar is not known) that
@@ -57,13 +61,14 @@ by more than the voxel diagonal.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from evade3d.config import SonarConfig
+from evade3d.geometry import rot_yaw_pitch
 from evade3d.perception._validate import FloatArray
 
 CLUSTER_FACTOR = 1.5  # beam spacings: 1 / cos(48°)
@@ -96,7 +101,7 @@ def cluster_distance(ranges: FloatArray, ray_spacing: float) -> FloatArray:
 
 
 def euclidean_clusters(
-    points: FloatArray, sensor: FloatArray, ray_spacing: float
+    points: FloatArray, sensor: FloatArray, ray_spacing: float, beams: BeamGrid | None = None
 ) -> tuple[NDArray[np.int64], int]:
     """Label each point with its cluster.
 
@@ -108,6 +113,9 @@ def euclidean_clusters(
         Sonar position [m].
     ray_spacing : float
         Angular spacing Δα of neighbouring beams [rad].
+    beams : BeamGrid, optional
+        The beam of each point: the oblique rule's neighbours are then neighbouring beams
+        of the grid (else a k-NN over the point directions).
 
     Returns
     -------
@@ -120,7 +128,7 @@ def euclidean_clusters(
     if n == 0:
         return np.empty(0, dtype=np.int64), 0
     ranges = np.linalg.norm(points - sensor, axis=1)
-    oi, oj = oblique_pairs(points, sensor, ranges, ray_spacing)
+    oi, oj = oblique_pairs(points, sensor, ranges, ray_spacing, beams)
     if n > EXACT_MAX_POINTS:
         return _dense_clusters(points, ranges, ray_spacing, oi, oj)
     pairs = cKDTree(points).query_pairs(
@@ -130,38 +138,110 @@ def euclidean_clusters(
     limit = cluster_distance((ranges[i] + ranges[j]) / 2.0, ray_spacing)
     keep = np.linalg.norm(points[i] - points[j], axis=1) <= limit
     i, j = np.concatenate([i[keep], oi]), np.concatenate([j[keep], oj])
-    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    return _components(graph)
+    return _components(n, i, j)
 
 
 def oblique_pairs(
-    points: FloatArray, sensor: FloatArray, ranges: FloatArray, ray_spacing: float
+    points: FloatArray,
+    sensor: FloatArray,
+    ranges: FloatArray,
+    ray_spacing: float,
+    beams: BeamGrid | None = None,
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """(i, j) index pairs of neighbouring beams on one surface (module doc: β rule)."""
+    """(i, j) index pairs of neighbouring beams on one surface (module doc: β rule); the
+    neighbours from the beam grid if ``beams`` is given, else by k-NN over directions."""
     n = len(points)
-    k = min(OBLIQUE_NEIGHBOURS + 1, n)
-    if k < 2:
+    if n < 2:
         return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
     u = (points - sensor) / np.maximum(ranges, 1e-9)[:, None]
     psi_max = NEIGHBOUR_SPACINGS * ray_spacing
-    chord, j = cKDTree(u).query(u, k=k, distance_upper_bound=2.0 * math.sin(psi_max / 2.0))
+    bound = 2.0 * math.sin(psi_max / 2.0)  # chord of psi_max
+    i, j = _direction_neighbours(u, bound) if beams is None else grid_neighbours(beams)
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    keep = np.empty(len(i), dtype=np.bool_)
+    _kernels.same_surface(u, points, ranges, i, j, bound, OBLIQUE_BETA, OBLIQUE_MAX, keep)
+    return i[keep], j[keep]
+
+
+def _direction_neighbours(
+    u: FloatArray, bound: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(i, j), j > i: j among the ``OBLIQUE_NEIGHBOURS`` directions nearest to u_i within
+    the chord ``bound`` (a k-NN: for points of no known beam)."""
+    n = len(u)
+    k = min(OBLIQUE_NEIGHBOURS + 1, n)
+    chord, j = cKDTree(u).query(u, k=k, distance_upper_bound=bound)
     chord, j = chord.reshape(n, k), j.reshape(n, k)
     i = np.repeat(np.arange(n), k).reshape(n, k)
     ok = np.isfinite(chord) & (j > i)  # each pair once
-    i, j, chord = i[ok], j[ok], chord[ok]
-    psi = 2.0 * np.arcsin(np.minimum(chord / 2.0, 1.0))
-    far, near = np.maximum(ranges[i], ranges[j]), np.minimum(ranges[i], ranges[j])
-    beta = np.arctan2(near * np.sin(psi), far - near * np.cos(psi))
-    gap = np.linalg.norm(points[i] - points[j], axis=1)
-    keep = (beta >= OBLIQUE_BETA) & (gap <= OBLIQUE_MAX)
-    return i[keep].astype(np.int64), j[keep].astype(np.int64)
+    return i[ok].astype(np.int64), j[ok].astype(np.int64)
 
 
-def _components(graph: coo_matrix) -> tuple[NDArray[np.int64], int]:
-    k, raw = connected_components(graph, directed=False)
-    _, first = np.unique(raw, return_index=True)
-    order = np.argsort(np.argsort(first))  # component -> rank of its first point
-    return order[raw].astype(np.int64), int(k)
+@dataclass(frozen=True, eq=False)
+class BeamGrid:
+    """The beam of each point on the sonar's regular grid of ``rows`` (elevation) ×
+    ``cols`` (azimuth) beams: ``cell`` (n,) int64, row·cols + col (``sonar.Sonar``'s
+    beam index)."""
+
+    rows: int
+    cols: int
+    cell: NDArray[np.int64]
+
+    @classmethod
+    def of_points(
+        cls, config: SonarConfig, points: FloatArray, sensor: FloatArray, psi: float, theta: float
+    ) -> BeamGrid:
+        """The beam bin each point's direction falls in, body frame of yaw ψ and pitch θ
+        [rad] (``Sonar.in_field_of_view``'s angles); directions outside the field of view
+        take the outermost bin."""
+        body = (points - sensor) @ rot_yaw_pitch(psi, theta)
+        azimuth = np.arctan2(body[:, 1], body[:, 0])
+        elevation = np.arctan2(-body[:, 2], np.hypot(body[:, 0], body[:, 1]))
+        rows, cols = config.vertical_rays, config.horizontal_rays
+        col = np.floor((azimuth / config.horizontal_fov + 0.5) * cols).astype(np.int64)
+        row = np.floor((elevation / config.vertical_fov + 0.5) * rows).astype(np.int64)
+        cell = np.clip(row, 0, rows - 1) * cols + np.clip(col, 0, cols - 1)
+        return cls(rows, cols, cell)
+
+
+def grid_neighbours(beams: BeamGrid) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(i, j), i < j, each pair once: points of neighbouring beams on the grid, the
+    8-neighbourhood, and along each of its directions the beam after a missed one (module
+    doc). A beam that holds several points (noise at close range moves a point into the
+    next bin) stands for its first; the others get no pair here."""
+    rows, cols, cell = beams.rows, beams.cols, np.asarray(beams.cell, dtype=np.int64)
+    n = len(cell)
+    width = cols + 4  # two beams of padding on every side: no bounds checks
+    at = (cell // cols + 2) * width + cell % cols + 2
+    grid = np.full((rows + 4) * width, -1, dtype=np.int64)
+    if n > 1 and np.all(at[1:] > at[:-1]):  # beam order, one point per beam (a ping)
+        first = np.arange(n)
+    else:
+        first = np.unique(at, return_index=True)[1]
+    grid[at[first]] = first
+    at = at[first]
+    ii, jj = [], []
+    for step in (1, width - 1, width, width + 1):  # right, and the three below
+        j = grid[at + step]
+        missed = j < 0
+        j[missed] = grid[at[missed] + 2 * step]
+        found = j >= 0
+        ii.append(first[found])
+        jj.append(j[found])
+    i, j = np.concatenate(ii), np.concatenate(jj)
+    return np.minimum(i, j), np.maximum(i, j)
+
+
+def _components(
+    n: int, i: NDArray[np.int64], j: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], int]:
+    """Connected components of the graph of edges (i, j) on n nodes, numbered by first
+    appearance (union–find, ``_kernels.components``)."""
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    labels, k = _kernels.components(n, i.astype(np.int64), j.astype(np.int64))
+    return labels, int(k)
 
 
 def _dense_clusters(
@@ -192,8 +272,7 @@ def _dense_clusters(
     keep = d <= cluster_distance((rho[i] + rho[j]) / 2.0, ray_spacing) + slack
     i = np.concatenate([i[keep], inverse[oi]])  # oblique pairs join their voxels
     j = np.concatenate([j[keep], inverse[oj]])
-    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(m, m))
-    rep_labels, count = _components(graph)
+    rep_labels, count = _components(m, i, j)
     first = np.full(count, len(points))  # each label's first point: its earliest voxel's
     np.minimum.at(first, rep_labels, reps)
     order = np.argsort(np.argsort(first))

@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 from evade3d.config import ControllerConfig, SonarConfig
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
-from evade3d.perception.segmentation import euclidean_clusters
+from evade3d.perception.segmentation import BeamGrid, euclidean_clusters
 from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig
 from evade3d.sonar import Sonar
 
@@ -121,7 +121,8 @@ class TrackedPerception:
         self, time: float, position: FloatArray, psi: float, theta: float, points: FloatArray
     ) -> Perceived:
         self._last_time = float(time)
-        labels, k = euclidean_clusters(points, position, self.tracker.config.ray_spacing)
+        beams = BeamGrid.of_points(self.sonar.config, points, position, psi, theta)
+        labels, k = euclidean_clusters(points, position, self.tracker.config.ray_spacing, beams)
         ids = self.tracker.step(time, position, points, labels, k)
         tracks = {tr.id: tr for tr in self.tracker.tracks}
         n = len(points)
