@@ -152,3 +152,18 @@ def test_clusters_with_the_beam_grid_match_the_knn_on_an_oblique_face():
     grid, k_grid = euclidean_clusters(ping.points, q, ray_spacing(cfg), beams)
     assert k_knn == k_grid == 1  # the side at 60-70 deg off normal: one cluster either way
     assert np.array_equal(knn, grid)
+
+
+def test_coarsest_voxels_are_the_doubling_loop_of_voxel_representatives():
+    from evade3d.perception.segmentation import coarsest_voxels
+
+    rng = np.random.default_rng(4)
+    pts = np.vstack([_wall(rng, 20_000, 40.0, -60, 60), rng.uniform(-3, 97, (3000, 3))])
+    for most in (100_000, 4096, 500, 10):
+        voxel = 0.5
+        while len(voxel_representatives(pts, voxel)[0]) > most:
+            voxel *= 2.0
+        reps, inverse = voxel_representatives(pts, voxel)
+        got_voxel, got_reps, got_inverse = coarsest_voxels(pts, 0.5, most)
+        assert got_voxel == voxel
+        assert np.array_equal(got_reps, reps) and np.array_equal(got_inverse, inverse)

@@ -88,9 +88,36 @@ def voxel_representatives(
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """First point of each voxel of edge ``voxel`` [m]: (m,) indices into ``points`` and
     (n,) the voxel (0..m−1) of every point."""
+    return _first_of_each(
+        _cell_key(np.floor((points - points.min(axis=0)) / voxel).astype(np.int64))
+    )
+
+
+def coarsest_voxels(
+    points: FloatArray, voxel: float, most: int
+) -> tuple[float, NDArray[np.int64], NDArray[np.int64]]:
+    """``voxel_representatives`` at ``voxel`` [m] doubled until at most ``most`` voxels
+    remain: that edge and its (reps, inverse). The cells of each doubling are the first
+    ones halved (⌊⌊x⌋ / 2⌋ = ⌊x / 2⌋, and halving is exact in floating point: the same
+    cells), counted on a sorted key; one ``np.unique``, at the last."""
     cell = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+    while True:
+        key = _cell_key(cell)
+        s = np.sort(key)
+        if 1 + np.count_nonzero(s[1:] != s[:-1]) <= most:
+            reps, inverse = _first_of_each(key)
+            return voxel, reps, inverse
+        cell >>= 1
+        voxel *= 2.0
+
+
+def _cell_key(cell: NDArray[np.int64]) -> NDArray[np.int64]:
+    """One int64 per (n, 3) non-negative cell, in lexicographic order of the cells."""
     span = cell.max(axis=0) + 1
-    key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+    return (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+
+
+def _first_of_each(key: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
     return first.astype(np.int64), inverse.reshape(-1).astype(np.int64)
 
@@ -252,12 +279,7 @@ def _dense_clusters(
     oj: NDArray[np.int64],
 ) -> tuple[NDArray[np.int64], int]:
     """Labels from a k-NN graph on voxel representatives (module docstring)."""
-    voxel = VOXEL_START
-    while True:
-        reps, inverse = voxel_representatives(points, voxel)
-        if len(reps) <= MAX_REPRESENTATIVES:
-            break
-        voxel *= 2.0
+    voxel, reps, inverse = coarsest_voxels(points, VOXEL_START, MAX_REPRESENTATIVES)
     m = len(reps)
     p, rho = points[reps], ranges[reps]
     slack = voxel * np.sqrt(3.0)

@@ -70,6 +70,8 @@ def _normals_at(cloud: Cloud, points: FloatArray) -> FloatArray:
     if cloud.normals is None:
         view = points - cloud.sensor
         return view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+    if np.all(cloud.normals == cloud.normals[0]):  # one plane: every nearest has its normal
+        return np.repeat(cloud.normals[:1], len(points), axis=0)
     return cloud.normals[cKDTree(cloud.points).query(points)[1]]
 
 
