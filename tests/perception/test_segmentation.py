@@ -167,3 +167,29 @@ def test_coarsest_voxels_are_the_doubling_loop_of_voxel_representatives():
         got_voxel, got_reps, got_inverse = coarsest_voxels(pts, 0.5, most)
         assert got_voxel == voxel
         assert np.array_equal(got_reps, reps) and np.array_equal(got_inverse, inverse)
+
+
+def test_same_surface_kernel_decides_as_the_literal_beta_rule():
+    from evade3d.perception import _kernels
+    from evade3d.perception.segmentation import OBLIQUE_BETA, OBLIQUE_MAX
+
+    rng = np.random.default_rng(5)
+    n = 4000
+    u = rng.normal(size=(n, 3))
+    u[1::2] = u[::2] + rng.normal(scale=0.02, size=(n // 2, 3))  # neighbouring directions
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    ranges = rng.uniform(5.0, 120.0, n)
+    ranges[1::2] = ranges[::2] * rng.uniform(0.9, 1.1, n // 2)
+    points = u * ranges[:, None]
+    i, j = np.arange(0, n, 2), np.arange(1, n, 2)
+    bound = 0.05
+    chord = np.linalg.norm(u[i] - u[j], axis=1)
+    psi = 2.0 * np.arcsin(np.minimum(chord / 2.0, 1.0))
+    far, near = np.maximum(ranges[i], ranges[j]), np.minimum(ranges[i], ranges[j])
+    beta = np.arctan2(near * np.sin(psi), far - near * np.cos(psi))
+    gap = np.linalg.norm(points[i] - points[j], axis=1)
+    literal = (chord < bound) & (beta >= OBLIQUE_BETA) & (gap <= OBLIQUE_MAX)
+    keep = np.empty(len(i), dtype=np.bool_)
+    _kernels.same_surface(u, points, ranges, i, j, bound, OBLIQUE_BETA, OBLIQUE_MAX, keep)
+    assert 100 < literal.sum() < len(i) - 100  # both outcomes are tested
+    assert np.array_equal(keep, literal)

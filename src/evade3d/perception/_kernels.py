@@ -19,7 +19,8 @@ _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 @_jit
 def same_surface(u, points, ranges, i, j, bound, beta_min, max_gap, keep):
     """keep[k] = the chord ‖u_i − u_j‖ < ``bound``, β ≥ ``beta_min`` and the gap
-    ‖p_i − p_j‖ ≤ ``max_gap``, for the pair (i[k], j[k])."""
+    ‖p_i − p_j‖ ≤ ``max_gap``, for the pair (i[k], j[k]); no trigonometry per pair."""
+    cos_min, sin_min = math.cos(beta_min), math.sin(beta_min)
     for k in range(i.shape[0]):
         a, b = i[k], j[k]
         d0 = u[a, 0] - u[b, 0]
@@ -33,10 +34,14 @@ def same_surface(u, points, ranges, i, j, bound, beta_min, max_gap, keep):
         if chord >= bound or gap > max_gap:
             keep[k] = False
             continue
-        psi = 2.0 * math.asin(min(chord / 2.0, 1.0))
+        # ψ = 2·asin(chord / 2): sin ψ = chord·√(1 − chord²/4), cos ψ = 1 − chord²/2; and
+        # β = atan2(y, x) ∈ [0, π] (y ≥ 0) is ≥ β_min iff sin(β − β_min) ≥ 0
+        half = min(chord / 2.0, 1.0)
+        sin_psi = 2.0 * half * math.sqrt(1.0 - half * half)
+        cos_psi = 1.0 - 2.0 * half * half
         far, near = max(ranges[a], ranges[b]), min(ranges[a], ranges[b])
-        beta = math.atan2(near * math.sin(psi), far - near * math.cos(psi))
-        keep[k] = beta >= beta_min
+        y, x = near * sin_psi, far - near * cos_psi
+        keep[k] = y * cos_min - x * sin_min >= 0.0 and (y > 0.0 or x < 0.0)  # atan2(0, 0) = 0
 
 
 @_jit

@@ -409,8 +409,9 @@ def _planes(
         if pl is None:
             break
         near = pl.distance(p[left], tau[left]) <= bound  # refit on the refined inliers
-        pl = _moving_plane(p[left[near]], tau[left[near]], noise, speed, FACE_PINGS) or pl
-        near = pl.distance(p[left], tau[left]) <= bound
+        if not np.array_equal(np.flatnonzero(near), idx):  # else the same fit again
+            pl = _moving_plane(p[left[near]], tau[left[near]], noise, speed, FACE_PINGS) or pl
+            near = pl.distance(p[left], tau[left]) <= bound
         planes.append(pl)
         left = left[~near]
     if len(planes) < 2 or max(pl.pings for pl in planes) < MIN_CLOUDS:
