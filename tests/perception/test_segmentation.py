@@ -193,3 +193,13 @@ def test_same_surface_kernel_decides_as_the_literal_beta_rule():
     _kernels.same_surface(u, points, ranges, i, j, bound, OBLIQUE_BETA, OBLIQUE_MAX, keep)
     assert 100 < literal.sum() < len(i) - 100  # both outcomes are tested
     assert np.array_equal(keep, literal)
+
+
+def test_beam_cells_must_match_the_points():
+    import pytest
+
+    from evade3d.perception.segmentation import BeamGrid
+
+    pts = np.array([[10.0, 0.0, 0.0], [10.0, 0.5, 0.0], [10.0, 1.0, 0.0]])
+    with pytest.raises(ValueError, match="2 beam cells for 3 points"):
+        euclidean_clusters(pts, SENSOR, COARSE, BeamGrid(4, 4, np.array([0, 1])))

@@ -1,9 +1,12 @@
-"""Compiled kernels of ``segmentation`` (numba; imported on first use).
+"""Compiled kernels of ``segmentation`` and ``registration`` (numba; imported, and all
+compiled or loaded from the cache, on first use).
 
 ``same_surface`` is ``segmentation.oblique_pairs``' test of one pair of neighbouring
 beams (the β rule and the gap), pair by pair; ``components`` labels the connected
 components of an edge list by union–find, numbered by first appearance (what
-``scipy.sparse.csgraph.connected_components`` and a renumbering give).
+``scipy.sparse.csgraph.connected_components`` and a renumbering give). ``plane_scatter``
+and ``huber_weights`` are the sums of one IRLS step of ``registration._moving_plane``,
+``ball_system`` the residuals and normal equations of ``registration._moving_ball``.
 """
 
 from __future__ import annotations
@@ -74,3 +77,108 @@ def components(n, i, j):
             k += 1
         out[p] = labels[r]
     return out, k
+
+
+@_jit
+def plane_scatter(p, tau, w, resid):
+    """One IRLS step of ``registration._moving_plane``: the weighted line p ≈ τ·a + b, the
+    residuals p − τ·a − b into ``resid`` (m, 3) and their weighted scatter (3, 3); a, b."""
+    m = p.shape[0]
+    sw = 0.0
+    st = 0.0
+    sp = np.zeros(3)
+    for r in range(m):
+        sw += w[r]
+        st += w[r] * tau[r]
+        for c in range(3):
+            sp[c] += w[r] * p[r, c]
+    t_bar = st / sw
+    p_bar = sp / sw
+    num = np.zeros(3)
+    den = 0.0
+    for r in range(m):
+        wd = w[r] * (tau[r] - t_bar)
+        den += wd * (tau[r] - t_bar)
+        for c in range(3):
+            num[c] += wd * (p[r, c] - p_bar[c])
+    a = num / max(den, 1e-300)
+    b = p_bar - a * t_bar
+    scatter = np.zeros((3, 3))
+    for r in range(m):
+        for c in range(3):
+            resid[r, c] = p[r, c] - tau[r] * a[c] - b[c]
+        for c in range(3):
+            for d in range(c, 3):
+                scatter[c, d] += w[r] * resid[r, c] * resid[r, d]
+    for c in range(3):
+        for d in range(c):
+            scatter[c, d] = scatter[d, c]
+    return a, b, scatter
+
+
+@_jit
+def huber_weights(e, noise, huber_k, mad_to_sigma, w):
+    """``registration._huber`` of |e| into ``w``, in place; the largest change of a weight."""
+    delta = huber_k * max(mad_to_sigma * np.median(e), noise)
+    change = 0.0
+    for r in range(e.shape[0]):
+        new = delta / max(e[r], delta)
+        change = max(change, abs(new - w[r]))
+        w[r] = new
+    return change
+
+
+@_jit
+def ball_system(q, tau, x, noise, huber_k, mad_to_sigma):
+    """``registration._moving_ball``'s residual e = ‖q − c − v·τ‖ − R (k = q.shape[1]
+    dimensions, x = (c, v, R)) and its Huber-weighted normal equations: e, H = JᵀWJ,
+    g = JᵀWe."""
+    m, k = q.shape
+    n = 2 * k + 1
+    e = np.empty(m)
+    J = np.empty((m, n))
+    for r in range(m):
+        s = 0.0
+        for c in range(k):
+            d = q[r, c] - x[c] - x[k + c] * tau[r]
+            J[r, c] = d  # the offset, for now
+            s += d * d
+        rho = max(math.sqrt(s), 1e-9)
+        for c in range(k):
+            u = J[r, c] / rho
+            J[r, c] = -u
+            J[r, k + c] = -u * tau[r]
+        J[r, 2 * k] = -1.0
+        e[r] = rho - x[2 * k]
+    w = np.empty(m)
+    huber_weights(np.abs(e), noise, huber_k, mad_to_sigma, w)
+    H = np.zeros((n, n))
+    g = np.zeros(n)
+    for r in range(m):
+        for c in range(n):
+            wj = w[r] * J[r, c]
+            g[c] += wj * e[r]
+            for d in range(c, n):
+                H[c, d] += wj * J[r, d]
+    for c in range(n):
+        for d in range(c):
+            H[c, d] = H[d, c]
+    return e, H, g
+
+
+def _warm_up() -> None:
+    """Compile (or load from the cache) every kernel for the argument types the perception
+    passes, now: segmentation imports this module at the first ping, registration's fits
+    follow pings later (a compile there would land in one timed step)."""
+    p = np.zeros((4, 3))
+    p[:, 0] = np.arange(4.0)
+    tau, w, i = np.array([-1.0, -1.0, 0.0, 0.0]), np.ones(4), np.arange(3, dtype=np.int64)
+    same_surface(p, p, np.ones(4), i, i + 1, 0.5, 0.1, 5.0, np.empty(3, dtype=np.bool_))
+    components(4, i, i + 1)
+    plane_scatter(p, tau, w, np.empty((4, 3)))
+    huber_weights(np.ones(4), 0.05, 1.345, 1.4826, w)
+    ball_system(p, tau, np.zeros(7), 0.05, 1.345, 1.4826)
+    ball_system(np.ascontiguousarray(p[:, :2]), tau, np.zeros(5), 0.05, 1.345, 1.4826)
+
+
+_warm_up()

@@ -47,6 +47,13 @@ velocities 6 m/s off and standard deviations under 0.1 m/s). The cylinder's resi
 ignores z, so points of one ping within the fit bound horizontally count once: measured
 before, a sphere seen by two beams of one azimuth per ping (12 points, 6 independent)
 taken for a cylinder with a velocity 1.4 m/s off and a standard deviation of 0.05 m/s.
+
+Compiled steps. The sums of each IRLS step of a moving plane and the residuals and
+normal equations of a moving ball (``_kernels``) run in numba; numpy keeps the 3 × 3
+eigen-decompositions and the solves. They add in another order than numpy's BLAS: equal
+to rounding (measured: per-point velocities within 1.3e-13 m/s, trajectories of the 12
+bundled scenarios bit-identical), 1.6–1.8x faster perception on the bench's 100–1,024-ray
+pings. ``compiled=False`` runs the literal numpy steps (the tests compare both).
 """
 
 from __future__ import annotations
@@ -279,7 +286,12 @@ class _MovingPlane:
 
 
 def _moving_plane(
-    p: FloatArray, tau: FloatArray, noise: float, speed: float, min_pings: int = MIN_CLOUDS
+    p: FloatArray,
+    tau: FloatArray,
+    noise: float,
+    speed: float,
+    min_pings: int = MIN_CLOUDS,
+    compiled: bool = True,
 ) -> _MovingPlane | None:
     """n the least-variance axis of p after regressing out [τ, 1]; None if not planar or
     the points are of fewer than ``MIN_CLOUDS`` pings (measured: a box's bottom face seen
@@ -297,22 +309,15 @@ def _moving_plane(
     filter once later fits fixed the horizontal velocity).
 
     ``min_pings`` below ``MIN_CLOUDS`` (``_planes``, faces after the first): that many
-    pings of at least ``MIN_PLANE_POINTS`` points each are enough (no stray point)."""
+    pings of at least ``MIN_PLANE_POINTS`` points each are enough (no stray point).
+    ``compiled``: the IRLS steps in numba (``_plane_irls``), else in numpy."""
     times, counts = np.unique(tau, return_counts=True)
     if len(p) < MIN_PLANE_POINTS:
         return None
     if len(times) < MIN_CLOUDS and np.count_nonzero(counts >= MIN_PLANE_POINTS) < min_pings:
         return None  # u from fewer pings: one stray point of another ping would set it
-    w = np.ones(len(p))
-    for _ in range(GN_ITERATIONS):
-        a, b = _weighted_line(p, tau, w)  # p ≈ τ·a + b
-        resid = p - tau[:, None] * a - b
-        lam, vec = np.linalg.eigh((resid * w[:, None]).T @ resid)
-        n = vec[:, 0]
-        e = resid @ n
-        w, previous = _huber(np.abs(e), noise), w
-        if np.max(np.abs(w - previous)) < WEIGHT_TOLERANCE:
-            break  # the next iteration would repeat this one
+    a, b, lam, vec, e, w = _plane_irls(p, tau, noise, compiled)
+    n = vec[:, 0]
     if lam[0] > PLANAR_RATIO**2 * lam[1]:
         return None
     J = np.column_stack([p @ vec[:, 1], p @ vec[:, 2], -tau, -np.ones_like(tau)])
@@ -323,6 +328,35 @@ def _moving_plane(
     cov = scale**2 * np.linalg.inv(H)
     var_u = float(cov[2, 2] + (cov[0, 0] + cov[1, 1]) * speed**2)
     return _MovingPlane(n, float(a @ n), float(b @ n), scale, var_u, len(times))
+
+
+def _plane_irls(p: FloatArray, tau: FloatArray, noise: float, compiled: bool = True):
+    """Huber-IRLS of n·(p − τ·a − b) = 0: (a, b, eigenvalues and eigenvectors of the
+    weighted residual scatter, the residuals e along n = vec[:, 0] (absolute values when
+    ``compiled``), the weights). ``compiled``: each step's sums in numba
+    (``_kernels.plane_scatter``, ``huber_weights``: the same arithmetic in another order,
+    equal to rounding), else the literal numpy steps."""
+    w = np.ones(len(p))
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        resid, e = np.empty((len(p), 3)), np.empty(len(p))
+        for _ in range(GN_ITERATIONS):
+            a, b, scatter = _kernels.plane_scatter(p, tau, w, resid)
+            lam, vec = np.linalg.eigh(scatter)
+            np.abs(resid @ vec[:, 0], out=e)
+            if _kernels.huber_weights(e, noise, HUBER_K, MAD_TO_SIGMA, w) < WEIGHT_TOLERANCE:
+                break  # the next iteration would repeat this one
+        return a, b, lam, vec, e, w
+    for _ in range(GN_ITERATIONS):
+        a, b = _weighted_line(p, tau, w)  # p ≈ τ·a + b
+        resid = p - tau[:, None] * a - b
+        lam, vec = np.linalg.eigh((resid * w[:, None]).T @ resid)
+        e = resid @ vec[:, 0]
+        w, previous = _huber(np.abs(e), noise), w
+        if np.max(np.abs(w - previous)) < WEIGHT_TOLERANCE:
+            break  # the next iteration would repeat this one
+    return a, b, lam, vec, e, w
 
 
 def _weighted_line(p: FloatArray, tau: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -442,23 +476,39 @@ def _planes(
 
 
 def _moving_ball(
-    q: FloatArray, tau: FloatArray, v0: FloatArray, c0: FloatArray, noise: float
+    q: FloatArray,
+    tau: FloatArray,
+    v0: FloatArray,
+    c0: FloatArray,
+    noise: float,
+    compiled: bool = True,
 ) -> tuple[FloatArray, FloatArray, float] | None:
     """‖q − c − v·τ‖ = R in k = len(c0) dimensions (2: a vertical cylinder's section, 3: a
     sphere), from centre c0 and velocity v0: x = (c, v, R), its covariance and scale;
-    None when the fit fails or R is not in (0, MAX_RADIUS]."""
+    None when the fit fails or R is not in (0, MAX_RADIUS]. ``compiled``: residuals and
+    normal equations in numba (``_kernels.ball_system``: equal to rounding), else numpy."""
     k = len(c0)
     x = np.concatenate([c0, v0, [0.0]])
     x[-1] = float(np.median(np.linalg.norm(q - c0 - v0 * tau[:, None], axis=1)))
 
-    def residual(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def system(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         d = q - x[:k] - x[k : 2 * k] * tau[:, None]
         rho = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
         u = d / rho[:, None]
         J = np.column_stack([-u, -u * tau[:, None], -np.ones(len(d))])
-        return rho - x[-1], J
+        e = rho - x[-1]
+        w = _huber(np.abs(e), noise)
+        return e, (J * w[:, None]).T @ J, (J * (w * e)[:, None]).sum(axis=0)
 
-    sol = _gauss_newton(residual, x, noise)
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        qc, tc = np.ascontiguousarray(q), np.ascontiguousarray(tau)
+
+        def system(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+            return _kernels.ball_system(qc, tc, x, noise, HUBER_K, MAD_TO_SIGMA)
+
+    sol = _gauss_newton(system, x, noise)
     if sol is None or not 0.0 < sol[0][-1] <= MAX_RADIUS:
         return None
     return sol
@@ -514,22 +564,18 @@ def _sphere(
     )
 
 
-def _gauss_newton(residual, x: FloatArray, noise: float):
-    """Huber-IRLS Gauss–Newton; (x, covariance σ²·(JᵀWJ)⁻¹, σ) or None if singular."""
+def _gauss_newton(system, x: FloatArray, noise: float):
+    """Huber-IRLS Gauss–Newton on ``system(x)`` = (residuals e, JᵀWJ, JᵀWe), W the Huber
+    weights of e; (x, covariance σ²·(JᵀWJ)⁻¹, σ) or None if singular."""
     for _ in range(GN_ITERATIONS):
-        e, J = residual(x)
-        w = _huber(np.abs(e), noise)
-        H = (J * w[:, None]).T @ J
-        g = (J * (w * e)[:, None]).sum(axis=0)
+        e, H, g = system(x)
         if _condition(H) > 1e10:
             return None
         step = np.linalg.solve(H, g)
         x = x - step
         if np.linalg.norm(step) < 1e-6:
             break
-    e, J = residual(x)
-    w = _huber(np.abs(e), noise)
-    H = (J * w[:, None]).T @ J
+    e, H, _ = system(x)
     if _condition(H) > 1e10:
         return None
     scale = _scale(np.abs(e), noise)

@@ -183,6 +183,8 @@ def oblique_pairs(
     u = (points - sensor) / np.maximum(ranges, 1e-9)[:, None]
     psi_max = NEIGHBOUR_SPACINGS * ray_spacing
     bound = 2.0 * math.sin(psi_max / 2.0)  # chord of psi_max
+    if beams is not None and len(beams.cell) != n:
+        raise ValueError(f"beams: {len(beams.cell)} beam cells for {n} points")
     i, j = _direction_neighbours(u, bound) if beams is None else grid_neighbours(beams)
     from evade3d.perception import _kernels  # numba: imported on first use only
 

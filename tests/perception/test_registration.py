@@ -1,0 +1,59 @@
+"""The compiled steps of the moving-primitive fits equal the literal numpy ones."""
+
+import numpy as np
+
+from evade3d.perception.registration import _moving_ball, _moving_plane, _plane_irls
+
+
+def _moving_wall(rng, pings=5, per_ping=80):
+    """Points of the plane n·p = 20 + 1.5·τ (n tilted), with noise and 5 % outliers."""
+    n = np.array([0.9, 0.3, 0.1])
+    n /= np.linalg.norm(n)
+    t1 = np.cross(n, [0.0, 0.0, 1.0])
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    tau = np.repeat(-np.arange(pings)[::-1].astype(float), per_ping)
+    s, t = rng.uniform(-10, 10, (2, len(tau)))
+    p = (20.0 + 1.5 * tau)[:, None] * n + s[:, None] * t1 + t[:, None] * t2
+    p += rng.normal(0, 0.05, p.shape)
+    out = rng.random(len(tau)) < 0.05
+    p[out] += rng.normal(0, 3.0, (out.sum(), 3))
+    return p - p.mean(axis=0), tau
+
+
+def test_plane_irls_compiled_equals_numpy():
+    p, tau = _moving_wall(np.random.default_rng(0))
+    a0, b0, lam0, vec0, e0, w0 = _plane_irls(p, tau, 0.05, compiled=False)
+    a1, b1, lam1, vec1, e1, w1 = _plane_irls(p, tau, 0.05, compiled=True)
+    assert np.allclose(a1, a0, rtol=0, atol=1e-12) and np.allclose(b1, b0, rtol=0, atol=1e-12)
+    assert np.allclose(lam1, lam0, rtol=1e-10)
+    assert np.allclose(np.abs(vec1.T @ vec0), np.eye(3), atol=1e-10)  # up to sign
+    assert np.allclose(e1, np.abs(e0), atol=1e-12) and np.allclose(w1, w0, atol=1e-12)
+    assert w0.min() < 0.5  # the outliers were down-weighted
+
+
+def test_moving_plane_compiled_equals_numpy():
+    p, tau = _moving_wall(np.random.default_rng(1))
+    ref = _moving_plane(p, tau, 0.05, 3.0, compiled=False)
+    got = _moving_plane(p, tau, 0.05, 3.0, compiled=True)
+    assert ref is not None and got is not None
+    assert abs(abs(ref.u) - 1.5) < 0.05
+    assert np.isclose(got.u * (got.n @ ref.n), ref.u, rtol=0, atol=1e-12)
+    assert np.isclose(got.var_u, ref.var_u, rtol=1e-9) and np.isclose(got.scale, ref.scale, rtol=1e-9)
+
+
+def test_moving_ball_compiled_equals_numpy():
+    rng = np.random.default_rng(2)
+    c, v, r = np.array([5.0, -3.0, 2.0]), np.array([1.0, -0.5, 0.2]), 6.0
+    tau = np.repeat(-np.arange(5)[::-1].astype(float), 60)
+    d = rng.normal(size=(len(tau), 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    q = c + v * tau[:, None] + r * d + rng.normal(0, 0.05, (len(tau), 3))
+    for k in (3, 2):  # a sphere, and a vertical cylinder's section
+        start_c, start_v = c[:k] + 0.5, np.zeros(k)
+        ref = _moving_ball(q[:, :k], tau, start_v, start_c, 0.05, compiled=False)
+        got = _moving_ball(q[:, :k], tau, start_v, start_c, 0.05, compiled=True)
+        assert ref is not None and got is not None
+        assert np.allclose(ref[0][k : 2 * k], v[:k], atol=0.05)
+        assert np.allclose(got[0], ref[0], rtol=0, atol=1e-10)
+        assert np.allclose(got[1], ref[1], rtol=1e-8, atol=1e-14) and np.isclose(got[2], ref[2])
