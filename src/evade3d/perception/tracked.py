@@ -112,7 +112,8 @@ class TrackedPerception:
                 registration=cfg.track_registration,
                 lag_steps=cfg.icp_lag_steps,
                 noise=max(config.noise_std, 1e-3),
-            )
+            ),
+            field_of_view=self.sonar.in_field_of_view,
         )
 
     def reset(self) -> None:
@@ -125,7 +126,7 @@ class TrackedPerception:
         self._last_time = float(time)
         beams = BeamGrid.of_points(self.sonar.config, points, position, psi, theta)
         labels, k = euclidean_clusters(points, position, self.tracker.config.ray_spacing, beams)
-        ids = self.tracker.step(time, position, points, labels, k)
+        ids = self.tracker.step(time, position, points, labels, k, pose=(psi, theta))
         tracks = {tr.id: tr for tr in self.tracker.tracks}
         n = len(points)
         vel = np.zeros((n, 3))

@@ -15,9 +15,19 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    most ``segmentation.OBLIQUE_MAX``: a coarser cluster may hold several obstacles
    (the paper's 18° beams join 47 m at 100 m), so a track inside it need not be it
    (measured, paper sonar, 150 gap episodes: static points with a false speed above
-   0.2 m/s rose from 6.5 to 9.0 % with the rule at every range). Gate: the clustering
-   distance at the cluster's range plus three standard deviations of that prediction
-   (velocity std × age); one-to-one assignment by ``scipy.optimize.linear_sum_assignment``;
+   0.2 m/s rose from 6.5 to 9.0 % with the rule at every range). Where those clusters
+   are resolved, with a ``field_of_view``, also the same medians over the part both
+   pings could see: the track's points inside this ping's field of view, the cluster's
+   points inside the track's newest ping's (at that ping's pose, moved back by the
+   track's velocity), each if there are at least ``MIN_OVERLAP``. For a face far larger
+   than the sonar's footprint, of which a turning or pitching vehicle sees another patch
+   every ping (measured on paper-2-dense, the tunnel's 175 × 100 m faces: a patch
+   sharing a 10 m strip with the one before was 12.7 m from it by the medians against a
+   10.1 m gate; one new track per ping, none reaching the three pings of a fit, every
+   remembered point grown by max_speed × age, 2 of 20 seeds timed out). Gate: the
+   clustering distance at the cluster's range plus three standard deviations of that
+   prediction (velocity std × age); one-to-one assignment by
+   ``scipy.optimize.linear_sum_assignment``;
 3. a cluster left over that falls within the gate of a matched track is a fragment of
    it (an oblique wall split by the clustering rule) and joins its measurement; a
    track left over that falls within the gate of a matched cluster is a duplicate and
@@ -40,6 +50,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,7 +73,12 @@ MODEL_PINGS = 6  # clouds of a track an estimate uses (the newest and five befor
 MAX_TRACK_POINTS = 256  # points of one ping a track stores, at most (module docstring)
 MAX_TRACK_CLOUDS = 24  # clouds a track stores, at most
 GATE_SIGMAS = 3.0
+MIN_OVERLAP = 6  # points in the part both pings could see, at least, to compare there
 _NO_MATCH = 1e9
+
+FieldOfView = Callable[[FloatArray, float, float, FloatArray], np.ndarray]
+"""(position (3,), yaw, pitch, points (n, 3)) -> (n,) bool: which points the sonar
+could see from that pose, ignoring occlusion (``Sonar.in_field_of_view``)."""
 
 
 def thin(idx: np.ndarray, cap: int = MAX_TRACK_POINTS) -> np.ndarray:
@@ -76,12 +92,14 @@ def thin(idx: np.ndarray, cap: int = MAX_TRACK_POINTS) -> np.ndarray:
 @dataclass(eq=False)
 class Cloud:
     """One ping's points of a track, inertial frame, the time seen and the sensor position;
-    ``normals`` (n, 3) from the velocity fit of that ping, else the view directions."""
+    ``normals`` (n, 3) from the velocity fit of that ping, else the view directions;
+    ``pose`` the sensor's (yaw, pitch) [rad] at that ping, when known."""
 
     time: float
     points: FloatArray  # (n, 3)
     sensor: FloatArray  # (3,)
     normals: FloatArray | None = None
+    pose: tuple[float, float] | None = None
 
     def surface_normals(self) -> FloatArray:
         if self.normals is not None:
@@ -145,10 +163,13 @@ class TrackerConfig:
 
 
 class Tracker:
-    """Multi-obstacle tracker; ``step`` once per ping with its clusters."""
+    """Multi-obstacle tracker; ``step`` once per ping with its clusters. With a
+    ``field_of_view`` (and each ping's pose) the association also compares the part of
+    a track and a cluster both pings could see (module docstring)."""
 
-    def __init__(self, config: TrackerConfig) -> None:
+    def __init__(self, config: TrackerConfig, field_of_view: FieldOfView | None = None) -> None:
         self.config = config
+        self.field_of_view = field_of_view
         self.tracks: list[Track] = []
         self._next_id = 0
 
@@ -157,9 +178,16 @@ class Tracker:
         self._next_id = 0
 
     def step(
-        self, time: float, sensor: FloatArray, points: FloatArray, labels: np.ndarray, k: int
+        self,
+        time: float,
+        sensor: FloatArray,
+        points: FloatArray,
+        labels: np.ndarray,
+        k: int,
+        pose: tuple[float, float] | None = None,
     ) -> np.ndarray:
-        """Update the tracks with one ping's clusters; returns (n,) each point's track id."""
+        """Update the tracks with one ping's clusters; returns (n,) each point's track id.
+        ``pose``: the sensor's (yaw, pitch) [rad] at this ping, for ``field_of_view``."""
         cfg = self.config
         # unseen for longer than memory_time: dead before association (measured: a box's
         # track matched again 11 s after it was last seen, fitted across the gap)
@@ -171,7 +199,7 @@ class Tracker:
         # no points: no cluster (np.split of an empty array gives one empty piece)
         clusters = np.split(order, np.cumsum(np.bincount(labels, minlength=k))[:-1]) if k else []
         ranges = np.linalg.norm(points - sensor, axis=1)
-        cost, gate = self._costs(time, points, ranges, clusters)
+        cost, gate = self._costs(time, sensor, pose, points, ranges, clusters)
         members: dict[int, list[int]] = {}
         if cost.size:
             rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, _NO_MATCH))
@@ -195,7 +223,7 @@ class Tracker:
         for c, rs in members.items():
             idx = np.concatenate([clusters[r] for r in rs])
             kept = thin(np.sort(idx))
-            self._update(self.tracks[c], time, sensor, points[kept], ranges[kept])
+            self._update(self.tracks[c], time, sensor, pose, points[kept], ranges[kept])
             track_of_point[idx] = self.tracks[c].id
         survivors = [
             tr
@@ -210,7 +238,7 @@ class Tracker:
                     time=time,
                     kf=VelocityKF(prior_std=cfg.max_speed / 2.0, accel_std=cfg.accel_std),
                 )
-                tr.clouds.append(Cloud(time, points[thin(idx)], sensor))
+                tr.clouds.append(Cloud(time, points[thin(idx)], sensor, pose=pose))
                 self._next_id += 1
                 survivors.append(tr)
                 track_of_point[idx] = tr.id
@@ -218,7 +246,13 @@ class Tracker:
         return track_of_point
 
     def _costs(
-        self, time: float, points: FloatArray, ranges: FloatArray, clusters: list[np.ndarray]
+        self,
+        time: float,
+        sensor: FloatArray,
+        pose: tuple[float, float] | None,
+        points: FloatArray,
+        ranges: FloatArray,
+        clusters: list[np.ndarray],
     ) -> tuple[FloatArray, FloatArray]:
         m, n = len(clusters), len(self.tracks)
         cost = np.full((m, n), np.inf)
@@ -235,20 +269,36 @@ class Tracker:
             tree = cKDTree(moved)
             age = time - newest.time
             sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1])) * age
+            fov = self.field_of_view
+            in_now = None  # the track's points this ping could have seen
+            if fov is not None and pose is not None:
+                in_now = fov(sensor, *pose, moved)
             for r, q in enumerate(seen):
                 ahead, _ = tree.query(q)  # cluster -> track
                 cost[r, c] = float(np.median(ahead))
                 if reach[r] <= OBLIQUE_MAX:  # a resolved cluster: containment is identity
                     back, _ = trees[r].query(moved)  # track -> cluster
                     cost[r, c] = min(cost[r, c], float(np.median(back)))
+                    if in_now is not None and in_now.sum() >= MIN_OVERLAP:
+                        cost[r, c] = min(cost[r, c], float(np.median(back[in_now])))
+                    if in_now is not None and newest.pose is not None:
+                        in_then = fov(newest.sensor, *newest.pose, q - tr.kf.v * age)
+                        if in_then.sum() >= MIN_OVERLAP:
+                            cost[r, c] = min(cost[r, c], float(np.median(ahead[in_then])))
                 gate[r, c] = reach[r] + GATE_SIGMAS * sigma
         return cost, gate
 
     def _update(
-        self, tr: Track, time: float, sensor: FloatArray, pts: FloatArray, ranges: FloatArray
+        self,
+        tr: Track,
+        time: float,
+        sensor: FloatArray,
+        pose: tuple[float, float] | None,
+        pts: FloatArray,
+        ranges: FloatArray,
     ) -> None:
         cfg = self.config
-        tr.clouds.append(Cloud(time, pts, sensor))
+        tr.clouds.append(Cloud(time, pts, sensor, pose=pose))
         while time - tr.clouds[0].time > cfg.memory_time:
             tr.clouds.popleft()
         if len(tr.clouds) > MAX_TRACK_CLOUDS:

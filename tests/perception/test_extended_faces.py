@@ -1,0 +1,52 @@
+"""Dense sonar (128 x 128 beams over 50 deg) on faces far larger than its footprint.
+
+Measured on paper-2-dense (the tunnel's 175 x 100 m box faces): the vehicle turning and
+pitching in front of the tunnel saw a different patch of the same face every ping, so
+each ping was born again as a new track that never reached the three pings of a fit;
+its remembered points grew by max_obstacle_speed x age (radii to 70 m, no safe
+candidate, 2 of 20 seeds timed out).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evade3d.config import BoxConfig, ControllerConfig, SonarConfig
+from evade3d.perception.tracked import TrackedPerception
+from evade3d.sonar import Sonar
+from evade3d.world import World
+
+R = 10.0  # m, safety radius
+DENSE = SonarConfig(
+    horizontal_fov_deg=50.0, vertical_fov_deg=50.0, horizontal_rays=128, vertical_rays=128
+)
+# a static face y = 60 m, 400 m by 400 m: the sonar sees a patch of it
+WALL = BoxConfig(shape="box", center=(0.0, 110.0, 50.0), size=(400.0, 100.0, 400.0))
+
+
+def _pings(poses, position=(0.0, 0.0, 50.0), seed=0):
+    """The perception's output for pings from one position at (yaw, pitch) poses."""
+    world = World.from_configs([WALL])
+    sonar = Sonar(DENSE)
+    perc = TrackedPerception(ControllerConfig(), R, DENSE)
+    rng = np.random.default_rng(seed)
+    q = np.array(position)
+    out = []
+    for k, (psi, theta) in enumerate(poses):
+        ping = sonar.ping(world, q, psi, theta, float(k), rng)
+        out.append((ping, perc.update(float(k), q, psi, theta, ping.points)))
+    return perc, out
+
+
+def test_a_face_sliding_through_the_view_keeps_one_track_and_gets_its_velocity():
+    # the sonar turns 30 deg right and 30 deg up per ping: each patch shares a corner
+    # with the one before, less than half of either (measured before the field-of-view
+    # overlap: tracks 0, 0, 1, 1, none with a velocity)
+    poses = [(np.pi / 2 + np.deg2rad(a), np.deg2rad(a)) for a in (-45.0, -15.0, 15.0, 45.0)]
+    _, out = _pings(poses)
+    ids = [set(seen.details["point_track_ids"].tolist()) for _, seen in out]
+    assert all(len(ping.points) > 1000 for ping, _ in out)
+    assert all(i == ids[0] for i in ids) and len(ids[0]) == 1, ids
+    last = out[-1][1]
+    assert last.details["point_track_updates"].min() == 2  # fits at the third and fourth
+    assert np.abs(last.details["point_velocities"][:, 1]).max() <= 0.05  # static along y
