@@ -4,7 +4,9 @@ Measured on paper-2-dense (the tunnel's 175 x 100 m box faces): the vehicle turn
 pitching in front of the tunnel saw a different patch of the same face every ping, so
 each ping was born again as a new track that never reached the three pings of a fit;
 its remembered points grew by max_obstacle_speed x age (radii to 70 m, no safe
-candidate, 2 of 20 seeds timed out).
+candidate, 2 of 20 seeds timed out). And a face whose velocity along its normal was
+known kept, in the clouds seen before its first fit, the view direction as the normal,
+along which the tangents' prior leaked into the widening.
 """
 
 from __future__ import annotations
@@ -50,3 +52,22 @@ def test_a_face_sliding_through_the_view_keeps_one_track_and_gets_its_velocity()
     last = out[-1][1]
     assert last.details["point_track_updates"].min() == 2  # fits at the third and fourth
     assert np.abs(last.details["point_velocities"][:, 1]).max() <= 0.05  # static along y
+
+
+def test_a_static_face_seen_obliquely_is_remembered_without_widening():
+    # four pings at 40-55 deg off the face's normal, then five looking away: the face's
+    # velocity along its normal is fitted from the third ping, so its remembered points
+    # grow as their velocity along the normal allows, not by the tangents' prior
+    # (measured before the fit's and the local normals: the two clouds before the first
+    # fit kept the view direction as their normal, sigma 2.5 m/s along it, widening
+    # beyond 46.6 m for 10 % of the remembered points after 5 s; with them, 4.0 m at
+    # most, the filter's sigma along the normal 0.11 m/s)
+    away = np.pi / 2 + np.pi
+    poses = [(np.pi / 2 - np.deg2rad(a), 0.0) for a in (55.0, 50.0, 45.0, 40.0)]
+    perc, out = _pings(poses + [(away, 0.0)] * 5)
+    assert all(len(ping.points) > 1000 for ping, _ in out[:4])
+    assert out[3][1].details["point_track_updates"].min() == 2
+    last = out[-1][1]
+    assert last.details["remembered_points"] > 100 and len(out[-1][0].points) == 0
+    widening = last.radii - R
+    assert widening.max() <= R, np.quantile(widening, [0.5, 0.9, 1.0])

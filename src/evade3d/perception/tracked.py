@@ -9,7 +9,8 @@ non-collision check uses:
   outside the sonar's field of view (``Sonar.in_field_of_view``), moved with their
   track's velocity to the ping time. Their radius also grows by
   min(2·σ_n, ``max_obstacle_speed``) × age, σ_n the velocity standard deviation along
-  the point's surface normal (its fitted normal, else the view direction): as for
+  the point's surface normal (``tracking``: its fitted normal, else that of its ping's
+  local geometry, else the view direction): as for
   points in view, motion along a surface does not move it. Measured with σ_max (the
   largest in any direction) instead: a box seen only on its vertical faces keeps its
   vertical at the prior, so every remembered point grew by 6 m/s × age (radii to

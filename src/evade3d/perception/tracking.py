@@ -38,6 +38,15 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    than three of its standard deviations (then the fit is wrong);
 5. tracks not seen for ``memory_time`` die.
 
+Normals. Each stored cloud has a surface normal per point (the memory and the widening
+of ``tracked`` take the velocity uncertainty along it): the fitted primitive's where a
+fit explained the cloud — its newest and the earlier ones of its window — else the
+cloud's own local geometry (``local_normals``), else the view direction. Measured with
+the view direction alone: a static face 40-55° off the sonar's axis, its velocity along
+its normal known (σ 0.11 m/s), kept the tangents' prior (σ 2.5 m/s) along the view
+direction in the two clouds before its first fit: 5 s after it left the view, the
+radius of 10 % of its remembered points was beyond r + 46.6 m (now r + 4.0 m at most).
+
 Dense clouds. A track stores at most ``MAX_TRACK_POINTS`` points of each ping (a fixed
 pseudo-random subset, like a sparser sonar: the fits, the association cost and the
 memory see those; measured: a moving primitive on a few hundred points per ping is
@@ -62,6 +71,9 @@ from evade3d.perception.kalman import VelocityKF
 from evade3d.perception.registration import (
     FIT_SIGMAS,
     FIT_SLACK,
+    LINEAR_RATIO,
+    NORMAL_NEIGHBOURS,
+    PLANAR_RATIO,
     VelocityFit,
     fit_surface,
     point_to_plane,
@@ -81,6 +93,32 @@ FieldOfView = Callable[[FloatArray, float, float, FloatArray], np.ndarray]
 could see from that pose, ignoring occlusion (``Sonar.in_field_of_view``)."""
 
 
+def local_normals(
+    points: FloatArray, cluster: FloatArray, sensor: FloatArray, radius: FloatArray
+) -> FloatArray:
+    """(n, 3) unit surface normals at ``points`` from their ping's whole ``cluster``: the
+    least-variance axis of the ``NORMAL_NEIGHBOURS`` nearest cluster points where all of
+    them are within ``radius`` (n,) m and spread as a patch of surface
+    (``registration.PLANAR_RATIO``, ``LINEAR_RATIO``); elsewhere (a column of beams, an
+    isolated hit, a sparse sonar) the view direction from ``sensor``."""
+    view = points - sensor
+    view = view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+    k = NORMAL_NEIGHBOURS
+    if len(cluster) < k or not len(points):
+        return view
+    d, j = cKDTree(cluster).query(points, k=k)
+    full = d[:, -1] <= radius
+    if not full.any():
+        return view
+    nb = cluster[j[full]]
+    dev = nb - nb.mean(axis=1, keepdims=True)
+    lam, vec = np.linalg.eigh(np.einsum("nki,nkj->nij", dev, dev))  # ascending
+    planar = (lam[:, 0] <= PLANAR_RATIO * lam[:, 1]) & (lam[:, 1] >= LINEAR_RATIO * lam[:, 2])
+    rows = np.flatnonzero(full)[planar]
+    view[rows] = vec[planar, :, 0]
+    return view
+
+
 def thin(idx: np.ndarray, cap: int = MAX_TRACK_POINTS) -> np.ndarray:
     """At most ``cap`` of the indices ``idx``, a fixed pseudo-random subset in order."""
     if len(idx) <= cap:
@@ -92,7 +130,8 @@ def thin(idx: np.ndarray, cap: int = MAX_TRACK_POINTS) -> np.ndarray:
 @dataclass(eq=False)
 class Cloud:
     """One ping's points of a track, inertial frame, the time seen and the sensor position;
-    ``normals`` (n, 3) from the velocity fit of that ping, else the view directions;
+    ``normals`` (n, 3) from the velocity fit of that ping, else from the ping's own
+    local geometry (``local_normals``), else the view directions;
     ``pose`` the sensor's (yaw, pitch) [rad] at that ping, when known."""
 
     time: float
@@ -221,9 +260,9 @@ class Tracker:
         }
         track_of_point = np.full(len(points), -1, dtype=np.int64)
         for c, rs in members.items():
-            idx = np.concatenate([clusters[r] for r in rs])
-            kept = thin(np.sort(idx))
-            self._update(self.tracks[c], time, sensor, pose, points[kept], ranges[kept])
+            idx = np.sort(np.concatenate([clusters[r] for r in rs]))
+            cloud = self._cloud(time, sensor, pose, points, ranges, idx)
+            self._update(self.tracks[c], cloud, ranges[thin(idx)])
             track_of_point[idx] = self.tracks[c].id
         survivors = [
             tr
@@ -238,7 +277,7 @@ class Tracker:
                     time=time,
                     kf=VelocityKF(prior_std=cfg.max_speed / 2.0, accel_std=cfg.accel_std),
                 )
-                tr.clouds.append(Cloud(time, points[thin(idx)], sensor, pose=pose))
+                tr.clouds.append(self._cloud(time, sensor, pose, points, ranges, idx))
                 self._next_id += 1
                 survivors.append(tr)
                 track_of_point[idx] = tr.id
@@ -288,17 +327,30 @@ class Tracker:
                 gate[r, c] = reach[r] + GATE_SIGMAS * sigma
         return cost, gate
 
-    def _update(
+    def _cloud(
         self,
-        tr: Track,
         time: float,
         sensor: FloatArray,
         pose: tuple[float, float] | None,
-        pts: FloatArray,
+        points: FloatArray,
         ranges: FloatArray,
-    ) -> None:
+        idx: np.ndarray,
+    ) -> Cloud:
+        """The stored cloud of a track's points ``idx`` (sorted) of this ping: at most
+        ``MAX_TRACK_POINTS`` of them, with normals from all of them (``local_normals``,
+        neighbours as far apart as segmentation joins points of one surface: the
+        clustering distance at each point's range, or ``OBLIQUE_MAX`` on an oblique one;
+        measured with the clustering distance alone, 1 m with the dense sonar: beams 50
+        deg off a face's normal 1-2 m apart, most neighbourhoods incomplete)."""
+        kept = thin(idx)
+        radius = np.maximum(cluster_distance(ranges[kept], self.config.ray_spacing), OBLIQUE_MAX)
+        normals = local_normals(points[kept], points[idx], sensor, radius)
+        return Cloud(time, points[kept], sensor, normals=normals, pose=pose)
+
+    def _update(self, tr: Track, cloud: Cloud, ranges: FloatArray) -> None:
         cfg = self.config
-        tr.clouds.append(Cloud(time, pts, sensor, pose=pose))
+        time, pts = cloud.time, cloud.points
+        tr.clouds.append(cloud)
         while time - tr.clouds[0].time > cfg.memory_time:
             tr.clouds.popleft()
         if len(tr.clouds) > MAX_TRACK_CLOUDS:
@@ -313,8 +365,34 @@ class Tracker:
         tr.last_fit = fit
         tr.clouds[-1].normals = fit.normals
         primitive = fit.model in ("plane", "planes", "cylinder", "sphere")
+        if primitive:
+            self._share_normals(tr.clouds[-1], history, fit)
         inflation = len(history) + 1 if primitive else 1
         tr.kf.update(fit.velocity, fit.directions, fit.variances * inflation)
+
+    def _share_normals(self, newest: Cloud, history: list[Cloud], fit: VelocityFit) -> None:
+        """The earlier clouds a moving primitive explained take its surface normals: a
+        plane's at every point, another's at each point's nearest in the newest cloud (the
+        earlier point moved on by the fitted velocity) within the joining distance of
+        ``_cloud``; elsewhere they keep their own. Measured before, paper-1-dense: the
+        tunnel's inner walls seen at grazing incidence (beams 5-10 m apart along them) had
+        no local normal at half the points of the two clouds before their first fit, so
+        the view direction, with σ 2.9 m/s along it from the tangents' prior, and
+        remembered radii to r + 59 m."""
+        if fit.model == "plane":
+            for cloud in history:
+                cloud.normals = np.repeat(fit.normals[:1], len(cloud.points), axis=0)
+            return
+        tree = cKDTree(newest.points)
+        for cloud in history:
+            moved = cloud.points + fit.velocity * (newest.time - cloud.time)
+            ranges = np.linalg.norm(cloud.points - cloud.sensor, axis=1)
+            radius = np.maximum(cluster_distance(ranges, self.config.ray_spacing), OBLIQUE_MAX)
+            d, j = tree.query(moved)
+            near = d <= radius
+            normals = cloud.surface_normals().copy()
+            normals[near] = fit.normals[j[near]]
+            cloud.normals = normals
 
     def _space_out(self, tr: Track) -> None:
         """Keep the newest ``MODEL_PINGS`` clouds and older ones evenly spaced in time."""
