@@ -4,9 +4,10 @@ Measured on paper-2-dense (the tunnel's 175 x 100 m box faces): the vehicle turn
 pitching in front of the tunnel saw a different patch of the same face every ping, so
 each ping was born again as a new track that never reached the three pings of a fit;
 its remembered points grew by max_obstacle_speed x age (radii to 70 m, no safe
-candidate, 2 of 20 seeds timed out). And a face whose velocity along its normal was
-known kept, in the clouds seen before its first fit, the view direction as the normal,
-along which the tangents' prior leaked into the widening.
+candidate, 2 of 20 seeds timed out). The association now compares the part both pings
+could see and, for patches meeting along an edge, their contact. And a face whose
+velocity along its normal was known kept, in the clouds seen before its first fit, the
+view direction as the normal, along which the tangents' prior leaked into the widening.
 """
 
 from __future__ import annotations
@@ -71,3 +72,17 @@ def test_a_static_face_seen_obliquely_is_remembered_without_widening():
     assert last.details["remembered_points"] > 100 and len(out[-1][0].points) == 0
     widening = last.radii - R
     assert widening.max() <= R, np.quantile(widening, [0.5, 0.9, 1.0])
+
+
+def test_adjacent_patches_of_one_face_are_one_track():
+    # the sonar turns by its whole 50 deg field of view per ping: each patch meets the one
+    # before along an edge and shares no part of it (measured before the contact cost:
+    # tracks 0, 1, 2, none with a velocity)
+    poses = [(np.pi / 2 + np.deg2rad(a), 0.0) for a in (-50.0, 0.0, 50.0)]
+    _, out = _pings(poses)
+    ids = [set(seen.details["point_track_ids"].tolist()) for _, seen in out]
+    assert all(len(ping.points) > 1000 for ping, _ in out)
+    assert all(i == ids[0] for i in ids) and len(ids[0]) == 1, ids
+    last = out[-1][1]
+    assert last.details["point_track_updates"].min() == 1  # the plane fit at the third
+    assert np.abs(last.details["point_velocities"][:, 1]).max() <= 0.05

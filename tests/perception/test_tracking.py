@@ -58,9 +58,17 @@ def test_clusters_are_split_by_the_ray_spacing_rule():
 
 
 @pytest.mark.xfail(
-    reason="measured after 095e41a: right where known (wall median 0.003 m/s over 71 points, "
-    "cylinder 0.005 m/s), but only 4 cylinder points had > 3 track updates in the 16 pings "
-    "that also held the wall (the test asks for 20)",
+    reason="measured (issue 3): right where known (wall median 0.003 m/s, cylinder 0.005 m/s), "
+    "but only 4 cylinder points had > 3 track updates in the 16 pings (the test asks for 20). "
+    "The cylinder is one track from ping 3 (no split, no re-birth); the paper sonar gives it "
+    "1-9 points a ping in one or two beam columns, so a moving cylinder has the 10 "
+    "independent residuals it needs (registration.POINTS_PER_PARAMETER) only from ping 12 "
+    "(its fits at pings 8-10 are 4-5 m/s off). At ping 10 a set of two moving planes, which "
+    "has no such column rule, fitted the sparse cylinder within the noise (v = (-0.93, -1.27, "
+    "0), sigma 0.016 m/s); the filter rejected the next two fits (planes again at ping 11, "
+    "the right cylinder at 12) and restarted at ping 13: updates at pings 10, 13, 14, 15. "
+    "Without that wrong fit they would be at 12-15: either way > 3 only at ping 15. Not a "
+    "tracking fault; 20 points need a right estimate by ping 10",
     strict=False,
 )
 def test_wall_and_moving_cylinder_in_one_ping_both_right():

@@ -16,22 +16,31 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    (the paper's 18° beams join 47 m at 100 m), so a track inside it need not be it
    (measured, paper sonar, 150 gap episodes: static points with a false speed above
    0.2 m/s rose from 6.5 to 9.0 % with the rule at every range). Where those clusters
-   are resolved, with a ``field_of_view``, also the same medians over the part both
-   pings could see: the track's points inside this ping's field of view, the cluster's
-   points inside the track's newest ping's (at that ping's pose, moved back by the
-   track's velocity), each if there are at least ``MIN_OVERLAP``. For a face far larger
-   than the sonar's footprint, of which a turning or pitching vehicle sees another patch
-   every ping (measured on paper-2-dense, the tunnel's 175 × 100 m faces: a patch
-   sharing a 10 m strip with the one before was 12.7 m from it by the medians against a
-   10.1 m gate; one new track per ping, none reaching the three pings of a fit, every
-   remembered point grown by max_speed × age, 2 of 20 seeds timed out). Gate: the
-   clustering distance at the cluster's range plus three standard deviations of that
-   prediction (velocity std × age); one-to-one assignment by
+   are resolved, with a ``field_of_view`` two more, for a face far larger than the
+   sonar's footprint, of which a turning or pitching vehicle sees another patch every
+   ping (measured on paper-2-dense, the tunnel's 175 × 100 m faces: one new track per
+   ping, none reaching the three pings of a fit, every remembered point grown by
+   max_speed × age, 2 of 20 seeds timed out):
+   - the same medians over the part both pings could see: the track's points inside
+     this ping's field of view, the cluster's points inside the track's newest ping's
+     (at that ping's pose, moved back by the track's velocity), each if there are at
+     least ``MIN_OVERLAP`` (measured before: a patch sharing a 10 m strip with the one
+     before was 12.7 m from it by the medians against a 10.1 m gate);
+   - the contact cost of an adjacent patch: where at least ``MIN_OVERLAP`` of the
+     cluster's points are within ``OBLIQUE_MAX`` of the track's (as far as the
+     segmentation joins beams on one surface), the median distance of those points from
+     the track's surface along its normals there, if it is within the clustering
+     distance (patches meeting along an edge and sharing nothing; measured before, a
+     tunnel wall's patches in paper-2-dense were 10.7-16.5 m apart by the medians
+     against a 10 m gate).
+   Gate: the clustering distance at the cluster's range plus three standard deviations
+   of that prediction (velocity std × age); one-to-one assignment by
    ``scipy.optimize.linear_sum_assignment``;
 3. a cluster left over that falls within the gate of a matched track is a fragment of
    it (an oblique wall split by the clustering rule) and joins its measurement; a
-   track left over that falls within the gate of a matched cluster is a duplicate and
-   is dropped (merge); every other cluster is born as a new track;
+   track left over that a matched cluster sees again (by the medians, not the contact
+   cost: an adjacent patch does not show the track's points) is a duplicate and is
+   dropped (merge); every other cluster is born as a new track;
 4. estimate each matched track's velocity (``registration``: ``surface``,
    ``point-to-plane`` or ``point-to-point``) and fuse it in its filter, unless its
    speed along an observed direction exceeds the known maximum obstacle speed by more
@@ -238,7 +247,7 @@ class Tracker:
         # no points: no cluster (np.split of an empty array gives one empty piece)
         clusters = np.split(order, np.cumsum(np.bincount(labels, minlength=k))[:-1]) if k else []
         ranges = np.linalg.norm(points - sensor, axis=1)
-        cost, gate = self._costs(time, sensor, pose, points, ranges, clusters)
+        cost, gate, same = self._costs(time, sensor, pose, points, ranges, clusters)
         members: dict[int, list[int]] = {}
         if cost.size:
             rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, _NO_MATCH))
@@ -256,7 +265,7 @@ class Tracker:
         dup = {
             c
             for c in range(len(self.tracks))
-            if c not in members and any(cost[r, c] <= gate[r, c] for r in matched)
+            if c not in members and any(same[r, c] <= gate[r, c] for r in matched)
         }
         track_of_point = np.full(len(points), -1, dtype=np.int64)
         for c, rs in members.items():
@@ -292,9 +301,15 @@ class Tracker:
         points: FloatArray,
         ranges: FloatArray,
         clusters: list[np.ndarray],
-    ) -> tuple[FloatArray, FloatArray]:
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(cost, gate, same), each (clusters, tracks): ``same`` the costs of re-seeing
+        (the medians, also over the part both pings could see), ``cost`` the smaller of
+        that and the contact cost of an adjacent patch of the track's surface (module
+        docstring). A track adjacent to a cluster it is not matched to is no duplicate:
+        its points are not seen again, so dropping it would forget them."""
         m, n = len(clusters), len(self.tracks)
         cost = np.full((m, n), np.inf)
+        same = np.full((m, n), np.inf)
         gate = np.zeros((m, n))
         reach = [
             float(cluster_distance(np.median(ranges[idx]), self.config.ray_spacing))
@@ -312,20 +327,29 @@ class Tracker:
             in_now = None  # the track's points this ping could have seen
             if fov is not None and pose is not None:
                 in_now = fov(sensor, *pose, moved)
+            normals = newest.surface_normals()
             for r, q in enumerate(seen):
-                ahead, _ = tree.query(q)  # cluster -> track
-                cost[r, c] = float(np.median(ahead))
+                ahead, near = tree.query(q)  # cluster -> track
+                same[r, c] = float(np.median(ahead))
+                contact = np.inf
                 if reach[r] <= OBLIQUE_MAX:  # a resolved cluster: containment is identity
                     back, _ = trees[r].query(moved)  # track -> cluster
-                    cost[r, c] = min(cost[r, c], float(np.median(back)))
+                    same[r, c] = min(same[r, c], float(np.median(back)))
                     if in_now is not None and in_now.sum() >= MIN_OVERLAP:
-                        cost[r, c] = min(cost[r, c], float(np.median(back[in_now])))
+                        same[r, c] = min(same[r, c], float(np.median(back[in_now])))
                     if in_now is not None and newest.pose is not None:
                         in_then = fov(newest.sensor, *newest.pose, q - tr.kf.v * age)
                         if in_then.sum() >= MIN_OVERLAP:
-                            cost[r, c] = min(cost[r, c], float(np.median(ahead[in_then])))
+                            same[r, c] = min(same[r, c], float(np.median(ahead[in_then])))
+                    touch = ahead <= OBLIQUE_MAX  # where the two patches meet
+                    if touch.sum() >= MIN_OVERLAP:
+                        j = near[touch]
+                        off = np.abs(np.sum(normals[j] * (q[touch] - moved[j]), axis=1))
+                        if float(np.median(off)) <= reach[r]:  # on the track's surface
+                            contact = float(np.median(off))
+                cost[r, c] = min(same[r, c], contact)
                 gate[r, c] = reach[r] + GATE_SIGMAS * sigma
-        return cost, gate
+        return cost, gate, same
 
     def _cloud(
         self,
