@@ -5,7 +5,7 @@ import pytest
 
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control.controller import Evader
-from evade3d.control.cost_search import CostSearch, conflict_times, representatives
+from evade3d.control.cost_search import CostSearch, CostWeights, conflict_times, representatives
 from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.control.safety import LemmaChecker
 
@@ -209,3 +209,30 @@ def test_without_a_safe_candidate_it_still_levels_off_below_the_surface():
     d = CostSearch()(s)
     assert d.branch == "fallback"
     assert CostSearch._clear_of_surface(s, d.command[None, :])[0]
+
+
+def test_along_a_wall_that_blocks_the_goal_it_keeps_its_pace():
+    # a deep wall 15 m to port along the path, the goal abeam behind it: no candidate
+    # gains on the goal, so without the pace term the vehicle slows down step by step
+    # (turning away to starboard, the slowest regresses least) and crawls at min_speed
+    a = np.arange(-100.0, 1500.0, 4.0)
+    yy, zz = np.meshgrid(a, np.arange(-10.0, 200.0, 4.0))
+    wall = np.column_stack([np.full(yy.size, 15.0), yy.ravel(), zz.ravel()])
+    n = len(wall)
+
+    def fly(method, steps=8):
+        q, v = Q.copy(), np.array([0.0, 6.0, 0.0])
+        for _ in range(steps):
+            s = make_situation(
+                q, v, Q + [300.0, 0.0, 0.0], wall, np.zeros((n, 3)), np.full(n, 10.0), LIM,
+                CFG, safety_radius=10.0,
+            )  # fmt: skip
+            d = method(s)
+            assert d.collision_count == 0
+            q, v = q + d.command, d.command
+        return np.linalg.norm(v)
+
+    assert fly(CostSearch(dataclasses.replace(CostWeights(), pace=0.0))) == pytest.approx(
+        VEH.min_speed
+    )
+    assert fly(CostSearch()) >= 6.0

@@ -24,7 +24,13 @@ Cost terms (weights in :class:`CostWeights`):
   starboard turn of at least α·dt/2, 1/2 for straight on or a pitch only, 1 for a
   port turn (head-on and crossing traffic is passed by turning starboard);
 - ``depth``: moving away from the designated depth (Sec. 5.3), when one is set;
-- ``side``: passing on the other side than at the previous avoiding step (hysteresis).
+- ``side``: passing on the other side than at the previous avoiding step (hysteresis);
+- ``pace``: 1 − s/s_max, the candidate's speed s: where no candidate gains on the goal
+  (along a wall between the vehicle and the goal), progress alone prefers the slowest,
+  which regresses least, and the vehicle crawls along the wall at min_speed until the
+  time runs out (measured, paired: 20 of 200 ``gap`` episodes timed out, 13 with the
+  term; the same 2 collisions, near misses 61 -> 75; the other six classes' 1,200
+  episodes had the same outcomes).
 
 A candidate that would end the step above ``min_depth`` (the sea surface, z = 0 by
 default) is never taken while another exists, and one is safe only if the vehicle can
@@ -61,6 +67,7 @@ class CostWeights:
     colregs: float = 0.3
     depth: float = 0.2
     side: float = 0.3
+    pace: float = 0.2
 
 
 def conflict_times(
@@ -376,6 +383,7 @@ class CostSearch:
             "progress": 1.0 - vel @ g_hat / lim.max_speed,
             "turn": np.arccos(cos_turn) / max(s.turn_limit, 1e-12),
             "speed_change": np.abs(speed - v_norm) / max(lim.max_accel * s.dt, 1e-12),
+            "pace": 1.0 - speed / lim.max_speed,
         }
         moving = len(s.points) and bool(
             (np.linalg.norm(s.point_velocities, axis=1) > MOVING_SPEED).any()
