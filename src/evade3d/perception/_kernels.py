@@ -129,6 +129,27 @@ def huber_weights(e, noise, huber_k, mad_to_sigma, w):
 
 
 @_jit
+def plane_irls(p, tau, noise, iterations, tolerance, huber_k, mad_to_sigma):
+    """``registration._plane_irls``: up to ``iterations`` Huber-IRLS steps of the moving
+    plane (``plane_scatter``, the eigen-decomposition of the scatter, ``huber_weights``),
+    until no weight moves by ``tolerance``; (a, b, lam, vec, |e|, w)."""
+    m = p.shape[0]
+    w = np.ones(m)
+    resid = np.empty((m, 3))
+    e = np.empty(m)
+    a, b = np.zeros(3), np.zeros(3)
+    lam, vec = np.zeros(3), np.eye(3)
+    for _ in range(iterations):
+        a, b, scatter = plane_scatter(p, tau, w, resid)
+        lam, vec = np.linalg.eigh(scatter)
+        for r in range(m):
+            e[r] = abs(resid[r, 0] * vec[0, 0] + resid[r, 1] * vec[1, 0] + resid[r, 2] * vec[2, 0])
+        if huber_weights(e, noise, huber_k, mad_to_sigma, w) < tolerance:
+            break  # the next iteration would repeat this one
+    return a, b, lam, vec, e, w
+
+
+@_jit
 def ball_system(q, tau, x, noise, huber_k, mad_to_sigma):
     """``registration._moving_ball``'s residual e = ‖q − c − v·τ‖ − R (k = q.shape[1]
     dimensions, x = (c, v, R)) and its Huber-weighted normal equations: e, H = JᵀWJ,
@@ -176,6 +197,7 @@ def _warm_up() -> None:
     same_surface(p, p, np.ones(4), i, i + 1, 0.5, 0.1, 5.0, np.empty(3, dtype=np.bool_))
     components(4, i, i + 1)
     plane_scatter(p, tau, w, np.empty((4, 3)))
+    plane_irls(p, tau, 0.05, 10, 1e-4, 1.345, 1.4826)
     huber_weights(np.ones(4), 0.05, 1.345, 1.4826, w)
     ball_system(p, tau, np.zeros(7), 0.05, 1.345, 1.4826)
     ball_system(np.ascontiguousarray(p[:, :2]), tau, np.zeros(5), 0.05, 1.345, 1.4826)

@@ -48,12 +48,12 @@ ignores z, so points of one ping within the fit bound horizontally count once: m
 before, a sphere seen by two beams of one azimuth per ping (12 points, 6 independent)
 taken for a cylinder with a velocity 1.4 m/s off and a standard deviation of 0.05 m/s.
 
-Compiled steps. The sums of each IRLS step of a moving plane and the residuals and
-normal equations of a moving ball (``_kernels``) run in numba; numpy keeps the 3 × 3
-eigen-decompositions and the solves. They add in another order than numpy's BLAS: equal
-to rounding (measured: per-point velocities within 1.3e-13 m/s, trajectories of the 12
-bundled scenarios bit-identical), 1.6–1.8x faster perception on the bench's 100–1,024-ray
-pings. ``compiled=False`` runs the literal numpy steps (the tests compare both).
+Compiled steps. The IRLS of a moving plane and the residuals and normal equations of a
+moving ball run in numba (``_kernels``); numpy keeps the ball's solves. They add in
+another order than numpy's BLAS: equal to rounding (measured: per-point velocities
+within 1.3e-13 m/s, trajectories of the 12 bundled scenarios bit-identical, paired
+sweeps of 210 episodes with either sonar identical). ``compiled=False`` runs the
+literal numpy steps (the tests compare both).
 """
 
 from __future__ import annotations
@@ -333,21 +333,17 @@ def _moving_plane(
 def _plane_irls(p: FloatArray, tau: FloatArray, noise: float, compiled: bool = True):
     """Huber-IRLS of n·(p − τ·a − b) = 0: (a, b, eigenvalues and eigenvectors of the
     weighted residual scatter, the residuals e along n = vec[:, 0] (absolute values when
-    ``compiled``), the weights). ``compiled``: each step's sums in numba
-    (``_kernels.plane_scatter``, ``huber_weights``: the same arithmetic in another order,
-    equal to rounding), else the literal numpy steps."""
-    w = np.ones(len(p))
+    ``compiled``), the weights). ``compiled``: the whole loop in numba
+    (``_kernels.plane_irls``: the same arithmetic in another order, equal to rounding),
+    else the literal numpy steps."""
     if compiled:
         from evade3d.perception import _kernels  # numba: imported on first use only
 
-        resid, e = np.empty((len(p), 3)), np.empty(len(p))
-        for _ in range(GN_ITERATIONS):
-            a, b, scatter = _kernels.plane_scatter(p, tau, w, resid)
-            lam, vec = np.linalg.eigh(scatter)
-            np.abs(resid @ vec[:, 0], out=e)
-            if _kernels.huber_weights(e, noise, HUBER_K, MAD_TO_SIGMA, w) < WEIGHT_TOLERANCE:
-                break  # the next iteration would repeat this one
-        return a, b, lam, vec, e, w
+        pc, tc = np.ascontiguousarray(p), np.ascontiguousarray(tau)
+        return _kernels.plane_irls(
+            pc, tc, noise, GN_ITERATIONS, WEIGHT_TOLERANCE, HUBER_K, MAD_TO_SIGMA
+        )
+    w = np.ones(len(p))
     for _ in range(GN_ITERATIONS):
         a, b = _weighted_line(p, tau, w)  # p ≈ τ·a + b
         resid = p - tau[:, None] * a - b
