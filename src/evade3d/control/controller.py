@@ -22,7 +22,7 @@ from evade3d.control.fast import FastChecker
 from evade3d.control.limits import VehicleLimits, speed_window, turn_limit
 from evade3d.control.safety import LemmaChecker
 from evade3d.control.situation import Decision, Situation
-from evade3d.control.thinning import Thinning, thin_cloud
+from evade3d.control.thinning import MAX_POINTS, Thinning, thin_cloud
 from evade3d.errors import InputError
 from evade3d.geometry import FloatArray, yaw_pitch
 from evade3d.perception.base import Perception
@@ -125,6 +125,21 @@ class Evader:
         self.checker_type = CHECKERS[self.config.implementation]
         self._last_time: float | None = None
         self._last_heading: tuple[float, float] | None = None
+
+    def warm_up(self) -> None:
+        """Compile, or load from numba's cache, every kernel a step of this configuration
+        can need, on a throwaway copy (this one is left as it is). Call it before the
+        first ping: otherwise the first step after an install compiles them (measured
+        here: 12 s, and 0.5 s loading the cache later), and the first cloud of more than
+        ``thinning.MAX_POINTS`` points or of more than 256 compiles its own."""
+        probe = Evader(self.vehicle, self.config, self.dt, self.designated_depth)
+        speed = 0.5 * (self.limits.min_speed + self.limits.max_speed)
+        q, v, goal = np.zeros(3), np.array([speed, 0.0, 0.0]), np.array([1e3, 0.0, 0.0])
+        for k, n in enumerate((64, 1_024, MAX_POINTS + 1)):
+            side = int(np.ceil(np.sqrt(n)))  # a wall ahead: the search runs past Eq. (20)
+            y, z = np.meshgrid(np.linspace(-30.0, 30.0, side), np.linspace(-30.0, 30.0, side))
+            wall = np.column_stack([np.full(y.size, 40.0), y.ravel(), z.ravel()])[:n]
+            probe.step(k * self.dt, q, v, wall, goal)
 
     def reset(self) -> None:
         self.perception.reset()
