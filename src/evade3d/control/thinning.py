@@ -22,8 +22,10 @@ import numpy as np
 from evade3d.geometry import FloatArray
 
 MAX_POINTS = 65_536  # the bench's largest ping; beyond it the cloud is thinned
-_SEARCH_STEPS = 6  # voxel sizes tried
-_COUNT_LIMIT = 4  # counts above 4 x max_points (> 3.85 x) all scale h by 2
+_SEARCH_STEPS = 6  # voxel sizes tried, at most
+_BAND = 0.85  # the search stops at a size that keeps between this and 1 x max_points
+_TARGET = 0.92  # x max_points: the count each next size aims at
+_COUNT_LIMIT = 4  # x max_points: a voxel count stops there
 
 
 @dataclass(frozen=True)
@@ -47,32 +49,30 @@ def thin_cloud(points: FloatArray, max_points: int = MAX_POINTS) -> tuple[FloatA
     low, high = _kernels.bounds(points)
     extent = np.maximum(high - low, 1e-9)
     h = float(np.prod(extent) / max_points) ** (1.0 / 3.0)  # fills the box: too coarse
+    limit = _COUNT_LIMIT * max_points  # counts stop there (an underestimate beyond)
     fits, too_fine = None, None  # smallest voxel known to fit, largest known not to
-    voxel = np.empty(n, dtype=np.int64)
+    ids = (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
+    spare, voxel, count = 0, ids[1], 0  # the voxels of ``fits`` are kept, not recounted
+    samples: list[tuple[float, int]] = []
     for _ in range(_SEARCH_STEPS):
-        # counted up to the first count whose step below is clipped at 2
-        k = _kernels.voxel_ids(points, low, h, voxel, _COUNT_LIMIT * max_points)
+        k = _kernels.voxel_ids(points, low, h, ids[spare], limit)
         if k <= max_points:
-            fits = h if fits is None else min(fits, h)
-            if k >= 0.85 * max_points:
+            if fits is None or h < fits:
+                fits, voxel, count, spare = h, ids[spare], k, 1 - spare
+            if k >= _BAND * max_points:
                 break
         else:
             too_fine = h if too_fine is None else max(too_fine, h)
-        if fits is not None and too_fine is not None:
-            h = (fits * too_fine) ** 0.5  # bisect in log h
-        else:  # a surface: k ~ h^-2
-            h *= float(np.clip((k / max_points) ** 0.5 * 1.02, 0.5, 2.0))
+        samples.append((h, k))
+        h = _next_size(samples, _TARGET * max_points, fits, too_fine, limit)
     while fits is None:  # not reached in practice: grow until it fits
         h *= 2.0
-        if _kernels.voxel_ids(points, low, h, voxel, max_points) <= max_points:
-            fits = h
+        k = _kernels.voxel_ids(points, low, h, ids[spare], max_points)
+        if k <= max_points:
+            fits, voxel, count = h, ids[spare], k
     h = fits
-    count = _kernels.voxel_ids(points, low, h, voxel, max_points)
     keep, spread = _kernels.nearest_to_centroid(points, voxel, count)
-    by_input = np.argsort(keep)  # kept points in beam order
-    rank = np.empty(count, dtype=np.int64)
-    rank[by_input] = np.arange(count)
-    kept = points[keep[by_input]]
+    kept = points[np.sort(keep)]  # in beam order
     inflation = spread * (1.0 + 1e-9) + 1e-9
     details = {
         "thinned": {
@@ -83,3 +83,25 @@ def thin_cloud(points: FloatArray, max_points: int = MAX_POINTS) -> tuple[FloatA
         }
     }
     return kept, Thinning(inflation, details)
+
+
+def _next_size(
+    samples: list[tuple[float, int]],
+    target: float,
+    fits: float | None,
+    too_fine: float | None,
+    limit: int,
+) -> float:
+    """The next voxel side to count: the count k ~ h^-p through the last two sizes (p = 2,
+    a surface, from one size or when a count stopped at ``limit``), aimed at ``target``;
+    bisected in log h when that leaves the bracket (too_fine, fits) already known."""
+    h, k = samples[-1]
+    p = 2.0
+    if len(samples) >= 2 and max(k, samples[-2][1]) <= limit:
+        h0, k0 = samples[-2]
+        if k0 != k and h0 != h:
+            p = float(np.clip(np.log(k / k0) / np.log(h0 / h), 0.5, 3.0))
+    nxt = h * (max(k, 1) / target) ** (1.0 / p)
+    if fits is not None and too_fine is not None and not too_fine < nxt < fits:
+        nxt = (fits * too_fine) ** 0.5
+    return float(np.clip(nxt, h / 20.0, h * 4.0))
