@@ -72,20 +72,36 @@ def test_clusters_are_split_by_the_ray_spacing_rule():
     strict=False,
 )
 def test_wall_and_moving_cylinder_in_one_ping_both_right():
+    _assert_both_right(WALL_AND_CYLINDER)
+
+
+def test_wall_and_moving_box_in_one_ping_both_right():
+    # measured: wall median 0.003 m/s over 71 points, box median 0.005 and p95 0.006 m/s
+    # over 27 points with > 3 updates, in the pings that held both
+    box = BoxConfig(
+        shape="box", center=(40.0, 130.0, 30.0), size=(30.0, 30.0, 60.0), velocity=tuple(MOVING_V)
+    )
+    _assert_both_right([WALL_AND_CYLINDER[0], box])
+
+
+def _assert_both_right(wall_and_mover):
+    """Over 16 pings of a straight flight, in the pings that hold both obstacles: the static
+    wall (obstacle 0) and the one moving at MOVING_V (obstacle 1), where their tracks have
+    fused more than 3 estimates, have the issue's velocity accuracy (>20 points each)."""
     perc = TrackedPerception(ControllerConfig(), R, SONAR)
-    wall_err, cyl_err = [], []
-    for ping, seen in fly(perc, WALL_AND_CYLINDER, pings=16):
+    wall_err, mover_err = [], []
+    for ping, seen in fly(perc, wall_and_mover, pings=16):
         both = set(ping.obstacle_ids.tolist()) == {0, 1}
         vel, upd = seen.details["point_velocities"], seen.details["point_track_updates"]
         ok = upd > 3
         if both and ok.any():
             wall = ok & (ping.obstacle_ids == 0)
-            cyl = ok & (ping.obstacle_ids == 1)
+            mover = ok & (ping.obstacle_ids == 1)
             wall_err += np.linalg.norm(vel[wall], axis=1).tolist()
-            cyl_err += np.linalg.norm(vel[cyl] - MOVING_V, axis=1).tolist()
-    assert len(wall_err) > 20 and len(cyl_err) > 20
+            mover_err += np.linalg.norm(vel[mover] - MOVING_V, axis=1).tolist()
+    assert len(wall_err) > 20 and len(mover_err) > 20
     assert np.median(wall_err) <= 0.05
-    assert np.median(cyl_err) <= 0.1 and np.quantile(cyl_err, 0.95) <= 0.3
+    assert np.median(mover_err) <= 0.1 and np.quantile(mover_err, 0.95) <= 0.3
 
 
 def test_a_ping_without_points_makes_no_track_and_no_warning():
