@@ -39,7 +39,8 @@ def test_moving_plane_compiled_equals_numpy():
     assert ref is not None and got is not None
     assert abs(abs(ref.u) - 1.5) < 0.05
     assert np.isclose(got.u * (got.n @ ref.n), ref.u, rtol=0, atol=1e-12)
-    assert np.isclose(got.var_u, ref.var_u, rtol=1e-9) and np.isclose(got.scale, ref.scale, rtol=1e-9)
+    assert np.isclose(got.var_u, ref.var_u, rtol=1e-9)
+    assert np.isclose(got.scale, ref.scale, rtol=1e-9)
 
 
 def test_moving_ball_compiled_equals_numpy():
