@@ -17,7 +17,14 @@ walked its vertical speed to 0.1 m/s (its σ still 3 m/s). So the update leaves 
 prior (Schmidt / "consider" update: their variance is in S, their state is not changed)
 every direction that is still near the prior (P ≥ ``NEAR_PRIOR`` × prior) and about
 which the measurement alone tells less than the prior does (information × prior variance
-< 1, i.e. the measurement's σ there exceeds the prior σ).
+< 1, i.e. the measurement's σ there exceeds the prior σ). That information is only as
+good as the fitted normal's direction: a normal off by an angle ε adds ε·(v along the
+surface) to n·v, so each measurement's variance gains ``NORMAL_ANGLE_STD``² × the second
+moment of the velocity off its direction (tr(P + v vᵀ) − nᵀ(P + v vᵀ)n). Measured before
+(``gap`` episode 16): a static wall's fit with its normal 0.01 rad towards the unobserved
+x and a 0.16 m/s error along it walked v_x to −2.9 and then −5.3 m/s (the consider rule
+did not hold x: the fit's σ of 0.008 m/s made the 0.01 component look informative), and
+its remembered points ran into the vehicle's path.
 
 Consecutive fits share most of their clouds (a window of the track's last pings), so
 their errors are not independent; each fit's variances are multiplied by the number
@@ -32,6 +39,7 @@ from evade3d.perception._validate import FloatArray
 
 GATE_CHI2 = {1: 10.83, 2: 13.82, 3: 16.27}  # χ²(r) at 99.9 %: larger innovations are outliers
 RESTART_AFTER = 3  # consecutive outliers: the filter, not the fits, is wrong; back to the prior
+NORMAL_ANGLE_STD = 0.01  # rad, error of a fitted normal (measured: a static wall's, 0.01)
 NEAR_PRIOR = 0.5  # P / prior variance at least this along a direction: never observed
 
 
@@ -67,7 +75,11 @@ class VelocityKF:
             return False
         H = directions.T
         y = H @ (z - self.v)
-        R = np.diag(variances)
+        # a fitted normal is off by ~NORMAL_ANGLE_STD: the velocity along the surface
+        # then enters n·v as noise (its second moment P + v vᵀ, off n)
+        M = self.P + np.outer(self.v, self.v)
+        tangential = np.trace(M) - np.einsum("ki,ij,kj->k", H, M, H)
+        R = np.diag(variances + NORMAL_ANGLE_STD**2 * tangential)
         S = H @ self.P @ H.T + R
         if float(y @ np.linalg.solve(S, y)) > GATE_CHI2[r]:
             self.rejected += 1

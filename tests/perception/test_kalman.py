@@ -1,0 +1,40 @@
+"""The track velocity filter (``perception.kalman``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evade3d.perception.kalman import VelocityKF
+
+Y = np.array([[0.0], [1.0], [0.0]])  # (3, 1): one observed direction
+
+
+def _static_wall_filter() -> VelocityKF:
+    """A wall's filter after five fits along its normal y: v = 0, σ_y ~ 0.01 m/s, x and z
+    at the prior (3 m/s)."""
+    kf = VelocityKF(prior_std=3.0, accel_std=0.05)
+    for _ in range(5):
+        kf.predict(1.0)
+        assert kf.update(np.zeros(3), Y, np.array([4e-4]))
+    return kf
+
+
+def test_a_normal_slightly_off_the_observed_one_does_not_invent_tangential_motion():
+    # measured (gap-16): a fit of the wall with its normal 0.01 rad towards x and a 0.16
+    # m/s error along it moved v_x from 0 to -2.94 m/s (then -5.3): the 0.01 component of
+    # the normal carried the error into the direction at the prior
+    kf = _static_wall_filter()
+    d = np.array([[-0.01], [1.0], [0.0]]) / np.hypot(0.01, 1.0)
+    kf.predict(1.0)
+    kf.update(0.16 * d[:, 0], d, np.array([6e-5]))
+    assert abs(kf.v[0]) < 0.1
+    assert np.sqrt(kf.P[0, 0]) > 2.0  # and x is still not known
+
+
+def test_a_measurement_along_the_normal_still_updates_it():
+    kf = _static_wall_filter()
+    sd_before = kf.std_along(Y.T)[0]
+    kf.predict(1.0)
+    assert kf.update(np.array([0.0, 0.02, 0.0]), Y, np.array([4e-4]))
+    assert 0.0 < kf.v[1] < 0.02
+    assert kf.std_along(Y.T)[0] < sd_before + 0.05 * 1.0  # process noise of one second
