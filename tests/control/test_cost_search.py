@@ -236,3 +236,42 @@ def test_along_a_wall_that_blocks_the_goal_it_keeps_its_pace():
         VEH.min_speed
     )
     assert fly(CostSearch()) >= 6.0
+
+
+def test_without_a_safe_candidate_it_first_keeps_out_of_the_r_spheres():
+    # surrounded: to port (x > 0) points 15 m off with radius r, to starboard points 25 m
+    # off with uncertain velocities and radii widened to 2r. The fallback first minimises
+    # the intrusion into the spheres of radius r itself, then into the widened ones
+    k = np.arange(400) + 0.5
+    polar, azim = np.arccos(1 - 2 * k / 400), np.pi * (1 + 5**0.5) * k
+    unit = np.column_stack(
+        [np.cos(azim) * np.sin(polar), np.sin(azim) * np.sin(polar), np.cos(polar)]
+    )
+    starboard = unit[:, 0] < 0.0
+    pts = Q + np.where(starboard, 25.0, 15.0)[:, None] * unit
+    radii = np.where(starboard, 20.0, 10.0)
+    v = np.array([0.0, 6.0, 0.0])
+    s = make_situation(
+        Q, v, GOAL, pts, np.zeros_like(pts), radii, LIM, CFG, safety_radius=10.0, horizon=80.0
+    )
+    d = CostSearch(max_representatives=10**6)(s)
+    assert d.branch == "fallback"
+    vel, _, _ = CostSearch().candidates(s)
+    _, _, hard = conflict_times(Q, vel, pts, s.point_velocities, np.full(400, 10.0), 80.0, 3.0)
+    _, _, widened = conflict_times(Q, vel, pts, s.point_velocities, radii, 80.0, 3.0)
+    best = np.flatnonzero(np.all(vel == d.command, axis=1))[0]
+    assert hard[best] == pytest.approx(hard.min(), abs=1e-3)
+    # ranking by the widened radii alone would have chosen deeper into an r-sphere
+    assert hard[np.argmin(widened)] > hard.min() + 0.5
+
+
+def test_in_free_water_heading_away_from_the_goal_it_turns_back():
+    # slow and heading away from the goal, a few points far off to one side: turning one
+    # grid step costs more (turn) than it gains (progress ~ cos of the heading error), so
+    # without the free-water rule the cost search holds its course for good
+    far = Q + np.array([[300.0, 0.0, 0.0], [300.0, 5.0, 0.0]])
+    v = np.array([0.0, -1.2, 0.0])  # the goal is at +y
+    d = CostSearch()(situation(v, far, np.zeros(3)))
+    assert d.branch == "goal"  # Eq. (22): the largest turn toward the goal
+    turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
+    assert turned == pytest.approx(LIM.max_turn_rate * 1.0)

@@ -5,14 +5,21 @@ pitch) and, when none is safe, the one touching the fewest points. This method
 evaluates one candidate set — every speed of the window (speeding up included), yaw
 and pitch together, and the goal command — and chooses:
 
+0. in free water — the goal command is safe and its path keeps 2r from every point (its
+   clearance term is 0) — the goal command of Sec. 6, as the paper does (measured
+   before: slow and heading away from the goal, turning one grid step cost more turn
+   than it gained progress, ~cos of the heading error, and the vehicle held its course
+   until the time ran out);
 1. among the candidates safe over the full horizon (Lemma 1, the same checker as the
    paper), the one of least cost ``J`` (terms below, each about 0..1);
 2. when none is safe, the one that buys the most time: among those after which the
    vehicle can still level off below the surface (if any), first the least intrusion
-   into any point's sphere within the next ``ESCAPE_STEPS`` steps (already inside a
-   sphere, receding beats approaching), then the latest first predicted conflict
-   (time to enter a sphere; radii already widened for velocity uncertainty by
-   perception), then the largest margin, then J.
+   within the next ``ESCAPE_STEPS`` steps into the spheres of radius r itself, then
+   into the spheres perception widened for velocity uncertainty (already inside a
+   sphere, receding beats approaching; measured before: in a window, a newly seen
+   face's widened spheres outranked the wall the vehicle then touched), then the
+   latest first predicted conflict (time to enter a widened sphere), then the largest
+   margin, then J.
 
 Cost terms (weights in :class:`CostWeights`):
 
@@ -224,6 +231,13 @@ class CostSearch:
         )
         by_bound = np.arange(n) if s.explain else np.lexsort((np.arange(n), bound))
         lo, batch = 0, n if s.explain else _FIRST_BATCH
+        if goal_safe:  # nothing within 2r of the goal command's path: free water
+            safe[0] = True
+            self._score(s, vel, np.zeros(1, dtype=int), (pts, pvel, prad), terms, cost,
+                        (ttc, margin, intrusion))  # fmt: skip
+        free = goal_safe and terms["clearance"][0] == 0.0
+        if free and not s.explain:
+            lo = n  # Sec. 6's goal-seeking law decides, as in the paper
         while lo < n:
             rows = by_bound[lo : lo + batch]
             rows = rows[under[rows]]
@@ -239,6 +253,8 @@ class CostSearch:
                     break
         if safe.any():
             order = np.lexsort((np.arange(n), cost, ~safe))
+            if free:
+                order = np.r_[0, order[order != 0]]
             branch = "goal" if safe[0] and order[0] == 0 else "cost"
         else:  # least intrusion in the next steps, then the most time, then the cost
             # without a safe candidate the ranking decides where the vehicle goes: every
@@ -248,6 +264,22 @@ class CostSearch:
             )
             every = np.arange(n)
             self._score(s, vel, every, reps, terms, cost, (ttc, margin, intrusion))
+            # first into the spheres of radius r itself: the widening for uncertain
+            # velocities must not outrank the surfaces the vehicle is about to touch
+            hard = representatives(
+                s.points,
+                s.point_velocities,
+                np.full(len(s.points), s.safety_radius),
+                4 * self.max_representatives,
+            )
+            _, _, hard_intrusion = conflict_times(
+                s.position,
+                vel,
+                *hard,
+                s.horizon,
+                ESCAPE_STEPS * s.dt,
+                compiled=s.config.implementation == "compiled",
+            )
             t_rank = np.round(np.minimum(ttc, s.horizon), 6)
             order = np.lexsort(
                 (
@@ -256,6 +288,7 @@ class CostSearch:
                     -np.round(margin, 6),
                     -t_rank,
                     np.round(intrusion, 3),
+                    np.round(hard_intrusion, 3),
                     ~under,
                     ~wet,
                 )
