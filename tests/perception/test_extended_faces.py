@@ -46,13 +46,7 @@ def test_a_face_sliding_through_the_view_keeps_one_track_and_gets_its_velocity()
     # with the one before, less than half of either (measured before the field-of-view
     # overlap: tracks 0, 0, 1, 1, none with a velocity)
     poses = [(np.pi / 2 + np.deg2rad(a), np.deg2rad(a)) for a in (-45.0, -15.0, 15.0, 45.0)]
-    _, out = _pings(poses)
-    ids = [set(seen.details["point_track_ids"].tolist()) for _, seen in out]
-    assert all(len(ping.points) > 1000 for ping, _ in out)
-    assert all(i == ids[0] for i in ids) and len(ids[0]) == 1, ids
-    last = out[-1][1]
-    assert last.details["point_track_updates"].min() == 2  # fits at the third and fourth
-    assert np.abs(last.details["point_velocities"][:, 1]).max() <= 0.05  # static along y
+    _assert_one_static_track(_pings(poses)[1], updates=2)  # fits at the third and fourth
 
 
 def test_a_static_face_seen_obliquely_is_remembered_without_widening():
@@ -79,10 +73,15 @@ def test_adjacent_patches_of_one_face_are_one_track():
     # before along an edge and shares no part of it (measured before the contact cost:
     # tracks 0, 1, 2, none with a velocity)
     poses = [(np.pi / 2 + np.deg2rad(a), 0.0) for a in (-50.0, 0.0, 50.0)]
-    _, out = _pings(poses)
+    _assert_one_static_track(_pings(poses)[1], updates=1)  # the plane fit at the third
+
+
+def _assert_one_static_track(out, updates: int) -> None:
+    """Every ping of ``out`` saw the face (> 1,000 points) as one and the same track, whose
+    last ping's points have ``updates`` fits and no speed along the face's normal y."""
     ids = [set(seen.details["point_track_ids"].tolist()) for _, seen in out]
     assert all(len(ping.points) > 1000 for ping, _ in out)
     assert all(i == ids[0] for i in ids) and len(ids[0]) == 1, ids
     last = out[-1][1]
-    assert last.details["point_track_updates"].min() == 1  # the plane fit at the third
+    assert last.details["point_track_updates"].min() == updates
     assert np.abs(last.details["point_velocities"][:, 1]).max() <= 0.05
