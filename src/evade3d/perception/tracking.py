@@ -70,6 +70,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -210,6 +211,16 @@ class TrackerConfig:
     noise: float = 0.05  # m, sensor noise: floor of every residual scale
 
 
+class _Ping(NamedTuple):
+    """One ping as the tracker uses it: ``ranges`` (n,) m from the sensor to each point."""
+
+    time: float
+    sensor: FloatArray
+    pose: tuple[float, float] | None
+    points: FloatArray
+    ranges: FloatArray
+
+
 class Tracker:
     """Multi-obstacle tracker; ``step`` once per ping with its clusters. With a
     ``field_of_view`` (and each ping's pose) the association also compares the part of
@@ -246,8 +257,8 @@ class Tracker:
         order = np.argsort(labels, kind="stable")
         # no points: no cluster (np.split of an empty array gives one empty piece)
         clusters = np.split(order, np.cumsum(np.bincount(labels, minlength=k))[:-1]) if k else []
-        ranges = np.linalg.norm(points - sensor, axis=1)
-        cost, gate, same = self._costs(time, sensor, pose, points, ranges, clusters)
+        ping = _Ping(time, sensor, pose, points, np.linalg.norm(points - sensor, axis=1))
+        cost, gate, same = self._costs(ping, clusters)
         members: dict[int, list[int]] = {}
         if cost.size:
             rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, _NO_MATCH))
@@ -270,8 +281,8 @@ class Tracker:
         track_of_point = np.full(len(points), -1, dtype=np.int64)
         for c, rs in members.items():
             idx = np.sort(np.concatenate([clusters[r] for r in rs]))
-            cloud = self._cloud(time, sensor, pose, points, ranges, idx)
-            self._update(self.tracks[c], cloud, ranges[thin(idx)])
+            cloud = self._cloud(ping, idx)
+            self._update(self.tracks[c], cloud, ping.ranges[thin(idx)])
             track_of_point[idx] = self.tracks[c].id
         survivors = [
             tr
@@ -286,7 +297,7 @@ class Tracker:
                     time=time,
                     kf=VelocityKF(prior_std=cfg.max_speed / 2.0, accel_std=cfg.accel_std),
                 )
-                tr.clouds.append(self._cloud(time, sensor, pose, points, ranges, idx))
+                tr.clouds.append(self._cloud(ping, idx))
                 self._next_id += 1
                 survivors.append(tr)
                 track_of_point[idx] = tr.id
@@ -294,19 +305,14 @@ class Tracker:
         return track_of_point
 
     def _costs(
-        self,
-        time: float,
-        sensor: FloatArray,
-        pose: tuple[float, float] | None,
-        points: FloatArray,
-        ranges: FloatArray,
-        clusters: list[np.ndarray],
+        self, ping: _Ping, clusters: list[np.ndarray]
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(cost, gate, same), each (clusters, tracks): ``same`` the costs of re-seeing
         (the medians, also over the part both pings could see), ``cost`` the smaller of
         that and the contact cost of an adjacent patch of the track's surface (module
         docstring). A track adjacent to a cluster it is not matched to is no duplicate:
         its points are not seen again, so dropping it would forget them."""
+        time, sensor, pose, points, ranges = ping
         m, n = len(clusters), len(self.tracks)
         cost = np.full((m, n), np.inf)
         same = np.full((m, n), np.inf)
@@ -351,21 +357,14 @@ class Tracker:
                 gate[r, c] = reach[r] + GATE_SIGMAS * sigma
         return cost, gate, same
 
-    def _cloud(
-        self,
-        time: float,
-        sensor: FloatArray,
-        pose: tuple[float, float] | None,
-        points: FloatArray,
-        ranges: FloatArray,
-        idx: np.ndarray,
-    ) -> Cloud:
+    def _cloud(self, ping: _Ping, idx: np.ndarray) -> Cloud:
         """The stored cloud of a track's points ``idx`` (sorted) of this ping: at most
         ``MAX_TRACK_POINTS`` of them, with normals from all of them (``local_normals``,
         neighbours as far apart as segmentation joins points of one surface: the
         clustering distance at each point's range, or ``OBLIQUE_MAX`` on an oblique one;
         measured with the clustering distance alone, 1 m with the dense sonar: beams 50
         deg off a face's normal 1-2 m apart, most neighbourhoods incomplete)."""
+        time, sensor, pose, points, ranges = ping
         kept = thin(idx)
         radius = np.maximum(cluster_distance(ranges[kept], self.config.ray_spacing), OBLIQUE_MAX)
         normals = local_normals(points[kept], points[idx], sensor, radius)
