@@ -265,6 +265,15 @@ def test_without_a_safe_candidate_it_first_keeps_out_of_the_r_spheres():
     assert hard[np.argmin(widened)] > hard.min() + 0.5
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="not met (a known trap, found in dense-sonar runs): slow and heading away from "
+    "the goal, one grid step of turn costs 0.01 and gains ~0.006 of progress (~cos of the "
+    "heading error), so the cost search holds its course. Taking the goal command in free "
+    "water (safe, 2r clear) fixed it and cut paper-sonar collisions 8 -> 4 in 1,400, but "
+    "with the dense sonar's 50 deg view its max-rate turns into unseen water made 5 of 5 "
+    "checked paper-*-dense seeds collide (measured at 26eba6a); reverted",
+)
 def test_in_free_water_heading_away_from_the_goal_it_turns_back():
     # slow and heading away from the goal, a few points far off to one side: turning one
     # grid step costs more (turn) than it gains (progress ~ cos of the heading error), so

@@ -5,11 +5,6 @@ pitch) and, when none is safe, the one touching the fewest points. This method
 evaluates one candidate set — every speed of the window (speeding up included), yaw
 and pitch together, and the goal command — and chooses:
 
-0. in free water — the goal command is safe and its path keeps 2r from every point (its
-   clearance term is 0) — the goal command of Sec. 6, as the paper does (measured
-   before: slow and heading away from the goal, turning one grid step cost more turn
-   than it gained progress, ~cos of the heading error, and the vehicle held its course
-   until the time ran out);
 1. among the candidates safe over the full horizon (Lemma 1, the same checker as the
    paper), the one of least cost ``J`` (terms below, each about 0..1);
 2. when none is safe, the one that buys the most time: among those after which the
@@ -231,13 +226,6 @@ class CostSearch:
         )
         by_bound = np.arange(n) if s.explain else np.lexsort((np.arange(n), bound))
         lo, batch = 0, n if s.explain else _FIRST_BATCH
-        if goal_safe:  # nothing within 2r of the goal command's path: free water
-            safe[0] = True
-            self._score(s, vel, np.zeros(1, dtype=int), (pts, pvel, prad), terms, cost,
-                        (ttc, margin, intrusion))  # fmt: skip
-        free = goal_safe and terms["clearance"][0] == 0.0
-        if free and not s.explain:
-            lo = n  # Sec. 6's goal-seeking law decides, as in the paper
         while lo < n:
             rows = by_bound[lo : lo + batch]
             rows = rows[under[rows]]
@@ -253,8 +241,6 @@ class CostSearch:
                     break
         if safe.any():
             order = np.lexsort((np.arange(n), cost, ~safe))
-            if free:
-                order = np.r_[0, order[order != 0]]
             branch = "goal" if safe[0] and order[0] == 0 else "cost"
         else:  # least intrusion in the next steps, then the most time, then the cost
             # without a safe candidate the ranking decides where the vehicle goes: every
