@@ -19,8 +19,11 @@ every direction that is still near the prior (P ≥ ``NEAR_PRIOR`` × prior) and
 which the measurement alone tells less than the prior does (information × prior variance
 < 1, i.e. the measurement's σ there exceeds the prior σ). That information is only as
 good as the fitted normal's direction: a normal off by an angle ε adds ε·(v along the
-surface) to n·v, so each measurement's variance gains ``NORMAL_ANGLE_STD``² × the second
-moment of the velocity off its direction (tr(P + v vᵀ) − nᵀ(P + v vᵀ)n). Measured before
+surface) to n·v, so for that test each measurement's variance gains ``NORMAL_ANGLE_STD``²
+× the second moment of the velocity off its direction (tr(P + v vᵀ) − nᵀ(P + v vᵀ)n);
+the gain along the directions it does update keeps the fit's variance (measured with
+the noise in the gain too: dense-sonar runs whose moving cylinder converged later, 3
+of 60 failing that had passed). Measured before
 (``gap`` episode 16): a static wall's fit with its normal 0.01 rad towards the unobserved
 x and a 0.16 m/s error along it walked v_x to −2.9 and then −5.3 m/s (the consider rule
 did not hold x: the fit's σ of 0.008 m/s made the 0.01 component look informative), and
@@ -79,7 +82,8 @@ class VelocityKF:
         # then enters n·v as noise (its second moment P + v vᵀ, off n)
         M = self.P + np.outer(self.v, self.v)
         tangential = np.trace(M) - np.einsum("ki,ij,kj->k", H, M, H)
-        R = np.diag(variances + NORMAL_ANGLE_STD**2 * tangential)
+        R = np.diag(variances)
+        R_angle = np.diag(variances + NORMAL_ANGLE_STD**2 * tangential)
         S = H @ self.P @ H.T + R
         if float(y @ np.linalg.solve(S, y)) > GATE_CHI2[r]:
             self.rejected += 1
@@ -90,7 +94,7 @@ class VelocityKF:
             S = H @ self.P @ H.T + R
         self._streak = 0
         K = self.P @ H.T @ np.linalg.inv(S)
-        N = self._unobserved(H, R)
+        N = self._unobserved(H, R_angle)  # with the normal's error: what it cannot tell
         K = K - N @ (N.T @ K)  # no state change along them (module docstring: leaks)
         self.v = self.v + K @ y
         IKH = np.eye(3) - K @ H
