@@ -64,6 +64,10 @@ def _run(
 
         require_foxglove()  # exit 2 naming the extra, before any run
     rows, failed = [], False
+    if scenarios:  # numba kernels compiled or loaded now, not in the first run's wall time
+        from evade3d.control.controller import Evader
+
+        Evader(controller=scenarios[0].controller).warm_up()
     for sc in scenarios:
         for s in _seeds(sc.seed if seed is None else seed, seeds):
             ep = simulate(sc, seed=s, explain=explain)
