@@ -258,14 +258,7 @@ class CostSearch:
                 np.full(len(s.points), s.safety_radius),
                 4 * self.max_representatives,
             )
-            _, _, hard_intrusion = conflict_times(
-                s.position,
-                vel,
-                *hard,
-                s.horizon,
-                ESCAPE_STEPS * s.dt,
-                compiled=s.config.implementation == "compiled",
-            )
+            _, _, hard_intrusion = self._conflicts(s, vel, hard)
             t_rank = np.round(np.minimum(ttc, s.horizon), 6)
             order = np.lexsort(
                 (
@@ -329,6 +322,16 @@ class CostSearch:
         count = 0 if safe[best] else int(s.checker.counts(vel[best : best + 1])[0])
         return Decision(vel[best], branch, count, n, details)
 
+    @staticmethod
+    def _conflicts(
+        s: Situation, vel: FloatArray, reps: tuple[FloatArray, FloatArray, FloatArray]
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``conflict_times`` of candidates ``vel`` against the stand-ins ``reps``."""
+        compiled = s.config.implementation == "compiled"
+        return conflict_times(
+            s.position, vel, *reps, s.horizon, ESCAPE_STEPS * s.dt, compiled=compiled
+        )
+
     def _score(
         self,
         s: Situation,
@@ -343,14 +346,7 @@ class CostSearch:
         if len(rows) == 0:
             return
         ttc, margin, intrusion = out
-        ttc[rows], margin[rows], intrusion[rows] = conflict_times(
-            s.position,
-            vel[rows],
-            *reps,
-            s.horizon,
-            ESCAPE_STEPS * s.dt,
-            compiled=s.config.implementation == "compiled",
-        )
+        ttc[rows], margin[rows], intrusion[rows] = self._conflicts(s, vel[rows], reps)
         if len(s.points):
             terms["clearance"][rows] = np.clip(1.0 - margin[rows] / s.point_radii.min(), 0.0, None)
         else:
