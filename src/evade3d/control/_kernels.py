@@ -92,33 +92,43 @@ def tree_counts(
 def conflict_times(
     position, cands, points, velocities, radii, horizon, escape_time, ttc, margin, intrusion
 ):
-    """``cost_search.conflict_times`` per pair, without (m, n) arrays (same definitions)."""
-    for i in range(cands.shape[0]):
-        t_first, low, deep = np.inf, np.inf, 0.0
-        for j in range(points.shape[0]):
-            p0 = points[j, 0] - position[0]
-            p1 = points[j, 1] - position[1]
-            p2 = points[j, 2] - position[2]
-            w0 = cands[i, 0] - velocities[j, 0]
-            w1 = cands[i, 1] - velocities[j, 1]
-            w2 = cands[i, 2] - velocities[j, 2]
-            pp = p0 * p0 + p1 * p1 + p2 * p2
+    """``cost_search.conflict_times`` per pair, without (m, n) arrays (same definitions).
+
+    Points outside, candidates inside and no branches in the inner loop, so that it
+    runs on SIMD lanes; each candidate's minima and maxima are still taken over the
+    points in their order, so the result is the same to the last bit."""
+    c0 = np.ascontiguousarray(cands[:, 0])
+    c1 = np.ascontiguousarray(cands[:, 1])
+    c2 = np.ascontiguousarray(cands[:, 2])
+    ttc[:] = np.inf
+    margin[:] = np.inf
+    intrusion[:] = 0.0
+    for j in range(points.shape[0]):
+        p0 = points[j, 0] - position[0]
+        p1 = points[j, 1] - position[1]
+        p2 = points[j, 2] - position[2]
+        v0, v1, v2 = velocities[j, 0], velocities[j, 1], velocities[j, 2]
+        pp = p0 * p0 + p1 * p1 + p2 * p2
+        r = radii[j]
+        r2 = r * r
+        outside = pp > r2
+        for i in range(c0.shape[0]):
+            w0 = c0[i] - v0
+            w1 = c1[i] - v1
+            w2 = c2[i] - v2
             pw = p0 * w0 + p1 * w1 + p2 * w2
             ww = w0 * w0 + w1 * w1 + w2 * w2
-            r = radii[j]
             free = pw / ww if ww > 0.0 else 0.0
             tau = min(max(free, 0.0), horizon)
             d = np.sqrt(max(pp - 2.0 * tau * pw + tau * tau * ww, 0.0))
-            low = min(low, d - r)
+            margin[i] = min(margin[i], d - r)
             tau_s = min(max(free, 0.0), escape_time)
             d_s = np.sqrt(max(pp - 2.0 * tau_s * pw + tau_s * tau_s * ww, 0.0))
-            deep = max(deep, r - d_s)
-            disc = pw * pw - ww * (pp - r * r)
-            if pp > r * r and disc >= 0.0 and pw > 0.0 and ww > 0.0:
-                enter = (pw - np.sqrt(disc)) / ww
-                if enter <= horizon:
-                    t_first = min(t_first, enter)
-        ttc[i], margin[i], intrusion[i] = t_first, low, deep
+            intrusion[i] = max(intrusion[i], r - d_s)
+            disc = pw * pw - ww * (pp - r2)
+            enter = (pw - np.sqrt(max(disc, 0.0))) / ww if ww > 0.0 else np.inf
+            hit = outside and disc >= 0.0 and pw > 0.0 and ww > 0.0 and enter <= horizon
+            ttc[i] = min(ttc[i], enter) if hit else ttc[i]
 
 
 @_jit
