@@ -19,7 +19,7 @@ def test_clopper_pearson_known_values():
         clopper_pearson(3, 2)
 
 
-def _row(method, cls, i, goal, coll, clear=20.0):
+def _row(method, cls, i, goal, coll, clear=20.0, avoiding=10, flips=0):
     return {
         "fault": "nominal",
         "method": method,
@@ -31,6 +31,8 @@ def _row(method, cls, i, goal, coll, clear=20.0):
         "time_to_goal": 40.0 + i if goal else None,
         "path_length": 450.0 + i,
         "limit_violations": 0,
+        "avoiding_steps": avoiding,
+        "side_flips": flips,
     }
 
 
@@ -50,3 +52,13 @@ def test_summary_rates_medians_and_risk_ratio():
     assert math.isnan(get["paper", "b"]["risk_ratio"])  # 0 / 0
     assert get["paper", "all"]["episodes"] == 6 and get["paper", "all"]["collisions"] == 1
     assert get["none", "all"]["risk_ratio"] == 1.0
+
+
+def test_side_flip_rate_is_flips_over_the_groups_avoiding_steps():
+    rows = [_row("evade3d", "a", 0, True, False, avoiding=30, flips=3)]
+    rows += [_row("evade3d", "a", 1, True, False, avoiding=10, flips=1)]
+    rows += [_row("evade3d", "b", 0, True, False, avoiding=0, flips=0)]
+    get = {r["class"]: r for r in summarize(rows, ["evade3d"], ["a", "b"])}
+    assert get["a"]["side_flip_rate"] == pytest.approx(4 / 40)  # pooled, not a mean of rates
+    assert math.isnan(get["b"]["side_flip_rate"])  # no avoiding step: undefined
+    assert get["all"]["side_flip_rate"] == pytest.approx(4 / 40)

@@ -55,7 +55,8 @@ def results_markdown(
         "Rates in %, with the 95 % Clopper–Pearson interval. Success: goal reached without "
         "collision. Collision: true clearance below r_c. Near miss: no collision but "
         "clearance below r. Timeout: neither within max_time. Medians over successful "
-        "episodes. Risk ratio: collision rate / that of `none` on the same seeds."
+        "episodes. Side flips: sign changes of the yaw offset on consecutive avoiding steps, "
+        "per avoiding step. Risk ratio: collision rate / that of `none` on the same seeds."
     )
     for fault in spec.faults:
         rows = [r for r in table if r["fault"] == fault]
@@ -79,9 +80,10 @@ def results_markdown(
         add("")
         add(
             "| method | class | episodes | success | collision | near miss % | timeout % "
-            "| median time to goal (s) | median path (m) | limit violations | risk ratio |"
+            "| median time to goal (s) | median path (m) | limit violations | side flips % "
+            "| risk ratio |"
         )
-        add("|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|")
+        add("|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|")
         for r in rows:
             n = r["episodes"]
             succ = _rate_ci(r["successes"], n, r["success_lo"], r["success_hi"])
@@ -90,7 +92,8 @@ def results_markdown(
                 f"| {r['method']} | {r['class']} | {n} | {succ} | {coll} "
                 f"| {_pct(r['near_miss_rate'])} | {_pct(r['timeout_rate'])} "
                 f"| {_num(r['median_time_to_goal'])} | {_num(r['median_path_length'])} "
-                f"| {r['limit_violations']} | {_ratio(r['risk_ratio'])} |"
+                f"| {r['limit_violations']} | {_pct(r['side_flip_rate'])} "
+                f"| {_ratio(r['risk_ratio'])} |"
             )
     add("")
     add("## Failed episodes")

@@ -44,6 +44,7 @@ RESULT_COLUMNS = (
     "median_time_to_goal",
     "median_path_length",
     "limit_violations",
+    "side_flip_rate",
     "risk_ratio",
 )
 
@@ -123,8 +124,16 @@ def _group(fault: str, method: str, cls: str, rows: Sequence[Mapping[str, Any]])
         "median_time_to_goal": _median([r["time_to_goal"] for r in succ]),
         "median_path_length": _median([r["path_length"] for r in succ]),
         "limit_violations": int(sum(r["limit_violations"] for r in rows)),
+        "side_flip_rate": _side_flip_rate(rows),
         "risk_ratio": math.nan,
     }
+
+
+def _side_flip_rate(rows: Sequence[Mapping[str, Any]]) -> float:
+    """Sign changes of the yaw offset on consecutive avoiding steps, over all avoiding
+    steps of the group (``Episode.side_flips``); nan without avoiding steps."""
+    steps = sum(r["avoiding_steps"] for r in rows)
+    return sum(r["side_flips"] for r in rows) / steps if steps else math.nan
 
 
 def _risk_ratio(rate: float, rate_none: float | None) -> float | None:

@@ -50,6 +50,8 @@ EPISODE_COLUMNS = (
     "path_length",
     "steps",
     "limit_violations",
+    "avoiding_steps",
+    "side_flips",
     "step_p95_ms",
 )
 TIMING_COLUMNS = ("step_p95_ms",)  # vary between runs; excluded from determinism checks
@@ -179,6 +181,7 @@ def run_task(task: Task, root_seed: int, params: EncounterParams | None = None) 
     sc = episode_scenario(task, root_seed, params)
     ep = simulate(sc, seed=sc.seed)
     r = sc.vehicle.safety_radius
+    flips = ep.side_flips()
     return {
         "fault": task.fault,
         "method": task.method,
@@ -194,6 +197,8 @@ def run_task(task: Task, root_seed: int, params: EncounterParams | None = None) 
         "path_length": ep.path_length,
         "steps": ep.steps,
         "limit_violations": int(ep.limit_violation_count.sum()),
+        "avoiding_steps": flips["avoiding_steps"],
+        "side_flips": flips["side_flips"],
         "step_p95_ms": float(np.percentile(ep.step_ms, 95)) if len(ep.step_ms) else math.nan,
     }
 
