@@ -2,7 +2,12 @@
 
 import numpy as np
 
-from evade3d.perception.registration import _moving_ball, _moving_plane, _plane_irls
+from evade3d.perception.registration import (
+    _moving_ball,
+    _moving_plane,
+    _plane_irls,
+    _ransac_plane,
+)
 
 
 def _moving_wall(rng, pings=5, per_ping=80):
@@ -58,3 +63,29 @@ def test_moving_ball_compiled_equals_numpy():
         assert np.allclose(ref[0][k : 2 * k], v[:k], atol=0.05)
         assert np.allclose(got[0], ref[0], rtol=0, atol=1e-10)
         assert np.allclose(got[1], ref[1], rtol=1e-8, atol=1e-14) and np.isclose(got[2], ref[2])
+
+
+def test_ransac_plane_compiled_equals_numpy():
+    # one moving face, or two (the second turned 90 deg): the same largest inlier set
+    # from the same draws, and it is the first face's points
+    turn = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        p, tau = _moving_wall(rng, int(rng.integers(3, 7)), int(rng.integers(20, 60)))
+        face = len(p)
+        if seed % 2:
+            q, t2 = _moving_wall(rng, pings=3, per_ping=8)
+            p, tau = np.vstack([p, q @ turn + 5.0]), np.concatenate([tau, t2])
+        ref = _ransac_plane(p, tau, 0.2, np.random.default_rng(0), compiled=False)
+        got = _ransac_plane(p, tau, 0.2, np.random.default_rng(0), compiled=True)
+        assert ref is not None and got is not None
+        assert np.array_equal(got, ref)
+        assert np.mean(got < face) > 0.9 and len(got) > 0.8 * face
+
+
+def test_ransac_plane_needs_a_rank_four_sample():
+    # every point of one ping on one line: no four of them fix a moving plane
+    p = np.column_stack([np.linspace(-5.0, 5.0, 12), np.zeros(12), np.zeros(12)])
+    tau = np.zeros(12)
+    for compiled in (False, True):
+        assert _ransac_plane(p, tau, 0.2, np.random.default_rng(0), compiled=compiled) is None

@@ -7,6 +7,7 @@ components of an edge list by union–find, numbered by first appearance (what
 ``scipy.sparse.csgraph.connected_components`` and a renumbering give). ``plane_scatter``
 and ``huber_weights`` are the sums of one IRLS step of ``registration._moving_plane``,
 ``ball_system`` the residuals and normal equations of ``registration._moving_ball``.
+``ransac_inliers`` scores the four-point hypotheses of ``registration._ransac_plane``.
 """
 
 from __future__ import annotations
@@ -187,6 +188,90 @@ def ball_system(q, tau, x, noise, huber_k, mad_to_sigma):
     return e, H, g
 
 
+# Laplace expansion of a 4 × 4 determinant along rows 0–1: columns (a, b) of a top 2 × 2
+# minor, the complementary columns (c, d) of its bottom one, and the sign.
+_LAPLACE = np.array(
+    [
+        [0, 1, 2, 3, 1],
+        [0, 2, 1, 3, -1],
+        [0, 3, 1, 2, 1],
+        [1, 2, 0, 3, 1],
+        [1, 3, 0, 2, -1],
+        [2, 3, 0, 1, 1],
+    ]
+)
+
+
+@_jit
+def _minor4(m, skip):
+    """Determinant of the (4, 5) matrix ``m`` without its column ``skip``."""
+    col = np.empty(4, dtype=np.int64)
+    k = 0
+    for j in range(5):
+        if j != skip:
+            col[k] = j
+            k += 1
+    det = 0.0
+    for t in range(6):
+        a, b, c, d = (
+            col[_LAPLACE[t, 0]],
+            col[_LAPLACE[t, 1]],
+            col[_LAPLACE[t, 2]],
+            col[_LAPLACE[t, 3]],
+        )
+        top = m[0, a] * m[1, b] - m[0, b] * m[1, a]
+        det += _LAPLACE[t, 4] * top * (m[2, c] * m[3, d] - m[2, d] * m[3, c])
+    return det
+
+
+@_jit
+def _count_within(cols, x, bound, inlier):
+    """Rows r with |Σ_c cols[c, r]·x[c]| ≤ ``bound`` into ``inlier``; how many."""
+    count = 0
+    for r in range(cols.shape[1]):
+        e = cols[0, r] * x[0] + cols[1, r] * x[1] + cols[2, r] * x[2]
+        e += cols[3, r] * x[3] + cols[4, r] * x[4]
+        inlier[r] = abs(e) <= bound
+        count += inlier[r]
+    return count
+
+
+@_jit
+def ransac_inliers(A, picks, bound):
+    """(m,) bool: the rows of ``A`` (m, 5) within ``bound`` of the hypothesis of the rows
+    ``picks`` (S, 4) with the most such rows (the first of equals); all False if none has
+    rank 4. A hypothesis is the null vector x of its four rows (their signed 4 × 4
+    minors) over ‖x[:3]‖, a unit normal; rank 4 unless ‖x‖ ≤ 1e-9·‖rows‖_F⁴ (implied by
+    the numpy path's s₄ ≤ 1e-9·s₁, as ‖x‖ = s₁s₂s₃s₄) or ‖x[:3]‖ ≤ 1e-6·‖x‖."""
+    m = A.shape[0]
+    cols = np.ascontiguousarray(A.T)  # (5, m): the sums below run along rows of A
+    rows = np.empty((4, 5))
+    x = np.empty(5)
+    best = np.zeros(5)
+    best_count = -1
+    inlier = np.zeros(m, dtype=np.bool_)
+    for s in range(picks.shape[0]):
+        for r in range(4):
+            rows[r] = A[picks[s, r]]
+        frob = np.sum(rows * rows)
+        for j in range(5):
+            x[j] = (1.0 - 2.0 * (j % 2)) * _minor4(rows, j)
+        size = math.sqrt(np.sum(x * x))
+        normal = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+        if size <= 1e-9 * frob * frob or normal <= 1e-6 * size:
+            continue
+        x /= normal
+        count = _count_within(cols, x, bound, inlier)
+        if count > best_count:
+            best_count = count
+            best[:] = x
+    if best_count < 0:
+        inlier[:] = False
+    else:
+        _count_within(cols, best, bound, inlier)
+    return inlier
+
+
 def _warm_up() -> None:
     """Compile (or load from the cache) every kernel for the argument types the perception
     passes, now: segmentation imports this module at the first ping, registration's fits
@@ -201,6 +286,8 @@ def _warm_up() -> None:
     huber_weights(np.ones(4), 0.05, 1.345, 1.4826, w)
     ball_system(p, tau, np.zeros(7), 0.05, 1.345, 1.4826)
     ball_system(np.ascontiguousarray(p[:, :2]), tau, np.zeros(5), 0.05, 1.345, 1.4826)
+    rows = np.column_stack([p, -tau, -np.ones(4)])
+    ransac_inliers(rows, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
 
 
 _warm_up()

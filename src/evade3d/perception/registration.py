@@ -390,10 +390,13 @@ def _plane(
 
 
 def _ransac_plane(
-    p: FloatArray, tau: FloatArray, bound: float, rng: np.random.Generator
+    p: FloatArray, tau: FloatArray, bound: float, rng: np.random.Generator, compiled: bool = True
 ) -> np.ndarray | None:
     """Indices of the largest set of points within ``bound`` of one moving plane, from
-    ``RANSAC_SAMPLES`` four-point hypotheses (the null vector of [p, −τ, −1])."""
+    ``RANSAC_SAMPLES`` four-point hypotheses (the null vector of [p, −τ, −1]).
+    ``compiled``: the hypotheses scored in numba (``_kernels.ransac_inliers``: null
+    vectors from minors, not an SVD; the same sets but at the bound's rounding), else
+    in numpy."""
     m = len(p)
     if m < MIN_PLANE_POINTS:
         return None
@@ -405,6 +408,11 @@ def _ransac_plane(
         if not len(again):
             break
         picks[again] = rng.integers(0, m, (len(again), 4))
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        idx = np.flatnonzero(_kernels.ransac_inliers(A, picks, bound))
+        return idx if len(idx) >= MIN_PLANE_POINTS else None
     _, sv, vt = np.linalg.svd(A[picks])  # (S, 4, 5)
     x = vt[:, -1, :]  # (S, 5)
     norm = np.linalg.norm(x[:, :3], axis=1)
