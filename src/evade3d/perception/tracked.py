@@ -240,25 +240,31 @@ class TrackedPerception:
         self, time: float, position: FloatArray, psi: float, theta: float, ids: np.ndarray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Points of past pings now out of the field of view, moved to ``time``; with
-        their velocity, σ_n and the reach [m] added to the radius (module docstring)."""
+        their velocity, σ_n and the reach [m] added to the radius (module docstring).
+        Newest track and cloud first (the voxel thinning keeps each voxel's first)."""
         horizon = self.config.track_memory_time
-        pts, vel, sig, reach = [], [], [], []
-        for tr in self.tracker.tracks:
-            for cloud in tr.clouds:
-                if cloud.time >= time or time - cloud.time > horizon:
-                    continue
-                world = tr.now(cloud, time)
-                out = ~self.sonar.in_field_of_view(position, psi, theta, world)
-                if out.any():
-                    pts.append(world[out])
-                    vel.append(np.broadcast_to(tr.velocity, (int(out.sum()), 3)))
-                    s_n = tr.kf.std_along(cloud.surface_normals()[out])
-                    sig.append(s_n)
-                    speed = np.minimum(WIDEN_SIGMAS * s_n, self.config.max_obstacle_speed)
-                    reach.append(speed * (time - cloud.time))
-        if not pts:
+        past = [
+            (tr, [c for c in reversed(tr.clouds) if c.time < time and time - c.time <= horizon])
+            for tr in reversed(self.tracker.tracks)
+        ]
+        past = [(tr, clouds) for tr, clouds in past if clouds]
+        if not past:
             return np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0)
-        p, v, s = np.vstack(pts[::-1]), np.vstack(vel[::-1]), np.concatenate(sig[::-1])
-        a = np.concatenate(reach[::-1])
+        clouds = [c for _, cs in past for c in cs]
+        age = np.repeat([time - c.time for c in clouds], [len(c.points) for c in clouds])
+        sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
+        vel = np.repeat([tr.velocity for tr, _ in past], sizes, axis=0)
+        world = np.vstack([c.points for c in clouds]) + vel * age[:, None]  # Track.now
+        out = ~self.sonar.in_field_of_view(position, psi, theta, world)  # one test per ping
+        normals = np.vstack([c.surface_normals() for c in clouds])
+        ends = np.cumsum(sizes)
+        s_n = np.concatenate(
+            [
+                tr.kf.std_along(normals[a:b][out[a:b]])
+                for (tr, _), a, b in zip(past, ends - sizes, ends, strict=True)
+            ]
+        )
+        p, v, a = world[out], vel[out], age[out]
+        reach = np.minimum(WIDEN_SIGMAS * s_n, self.config.max_obstacle_speed) * a
         keep = _first_per_voxel(p, MEMORY_VOXEL)
-        return p[keep], v[keep], s[keep], a[keep]
+        return p[keep], v[keep], s_n[keep], reach[keep]
