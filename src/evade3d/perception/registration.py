@@ -642,7 +642,7 @@ def _condition(H: FloatArray) -> float:
     return float(lam.max() / lam.min()) if lam.min() > 0.0 else math.inf
 
 
-def _median(e: FloatArray) -> float:
+def median(e: FloatArray) -> float:
     """``np.median`` of a 1-D array, by partition (a tenth of its overhead on small ones)."""
     m = len(e)
     h = m // 2
@@ -662,7 +662,7 @@ def _quantile(e: FloatArray, q: float) -> float:
 
 
 def _huber(e: FloatArray, noise: float) -> FloatArray:
-    delta = HUBER_K * max(MAD_TO_SIGMA * _median(e), noise)
+    delta = HUBER_K * max(MAD_TO_SIGMA * median(e), noise)
     return delta / np.maximum(e, delta)
 
 
@@ -672,7 +672,7 @@ def _scale(e: FloatArray, noise: float) -> float:
     accepted when a large minority of points (a second face of a box) does not fit it."""
     if not len(e):
         return math.inf
-    s = max(MAD_TO_SIGMA * _median(e), _quantile(e, 0.9) / P90_TO_SIGMA)
+    s = max(MAD_TO_SIGMA * median(e), _quantile(e, 0.9) / P90_TO_SIGMA)
     return max(s, noise)
 
 

@@ -86,6 +86,7 @@ from evade3d.perception.registration import (
     PLANAR_RATIO,
     VelocityFit,
     fit_surface,
+    median,
     point_to_plane,
     point_to_point,
 )
@@ -317,42 +318,47 @@ class Tracker:
         cost = np.full((m, n), np.inf)
         same = np.full((m, n), np.inf)
         gate = np.zeros((m, n))
+        if not m or not n:
+            return cost, gate, same
         reach = [
-            float(cluster_distance(np.median(ranges[idx]), self.config.ray_spacing))
+            float(cluster_distance(median(ranges[idx]), self.config.ray_spacing))
             for idx in clusters
         ]
         seen = [points[thin(idx)] for idx in clusters]
-        trees = [cKDTree(q) for q in seen] if self.tracks else []
+        trees = [cKDTree(q) for q in seen]
+        every = np.vstack(seen)  # every cluster's points: one query and test per track
+        ends = np.cumsum([len(q) for q in seen])
+        fov = self.field_of_view
         for c, tr in enumerate(self.tracks):
             newest = tr.clouds[-1]
             moved = tr.now(newest, time)
-            tree = cKDTree(moved)
             age = time - newest.time
             sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1])) * age
-            fov = self.field_of_view
-            in_now = None  # the track's points this ping could have seen
-            if fov is not None and pose is not None:
+            in_now = in_then = None  # the track's points this ping could have seen, and
+            if fov is not None and pose is not None:  # the clusters' its newest ping could
                 in_now = fov(sensor, *pose, moved)
+                if newest.pose is not None:
+                    in_then = fov(newest.sensor, *newest.pose, every - tr.kf.v * age)
             normals = newest.surface_normals()
+            ahead_all, near_all = cKDTree(moved).query(every)  # cluster -> track
             for r, q in enumerate(seen):
-                ahead, near = tree.query(q)  # cluster -> track
-                same[r, c] = float(np.median(ahead))
+                rows = slice(ends[r] - len(q), ends[r])
+                ahead, near = ahead_all[rows], near_all[rows]
+                same[r, c] = median(ahead)
                 contact = np.inf
                 if reach[r] <= OBLIQUE_MAX:  # a resolved cluster: containment is identity
                     back, _ = trees[r].query(moved)  # track -> cluster
-                    same[r, c] = min(same[r, c], float(np.median(back)))
+                    same[r, c] = min(same[r, c], median(back))
                     if in_now is not None and in_now.sum() >= MIN_OVERLAP:
-                        same[r, c] = min(same[r, c], float(np.median(back[in_now])))
-                    if in_now is not None and newest.pose is not None:
-                        in_then = fov(newest.sensor, *newest.pose, q - tr.kf.v * age)
-                        if in_then.sum() >= MIN_OVERLAP:
-                            same[r, c] = min(same[r, c], float(np.median(ahead[in_then])))
+                        same[r, c] = min(same[r, c], median(back[in_now]))
+                    if in_then is not None and in_then[rows].sum() >= MIN_OVERLAP:
+                        same[r, c] = min(same[r, c], median(ahead[in_then[rows]]))
                     touch = ahead <= OBLIQUE_MAX  # where the two patches meet
                     if touch.sum() >= MIN_OVERLAP:
                         j = near[touch]
                         off = np.abs(np.sum(normals[j] * (q[touch] - moved[j]), axis=1))
-                        if float(np.median(off)) <= reach[r]:  # on the track's surface
-                            contact = float(np.median(off))
+                        if median(off) <= reach[r]:  # on the track's surface
+                            contact = median(off)
                 cost[r, c] = min(same[r, c], contact)
                 gate[r, c] = reach[r] + GATE_SIGMAS * sigma
         return cost, gate, same
