@@ -48,6 +48,18 @@ def test_moving_plane_compiled_equals_numpy():
     assert np.isclose(got.scale, ref.scale, rtol=1e-9)
 
 
+def test_moving_plane_compiled_refuses_what_numpy_refuses():
+    rng = np.random.default_rng(3)
+    p, tau = _moving_wall(rng, pings=2, per_ping=20)  # two pings: u from too few
+    blob = rng.normal(0.0, 5.0, (60, 3))  # no plane
+    blob_tau = np.repeat([-2.0, -1.0, 0.0], 20)
+    for compiled in (False, True):
+        assert _moving_plane(p, tau, 0.05, 3.0, compiled=compiled) is None
+        assert _moving_plane(p, tau, 0.05, 3.0, 2, compiled=compiled) is not None
+        assert _moving_plane(p[:5], tau[:5], 0.05, 3.0, 1, compiled=compiled) is None
+        assert _moving_plane(blob, blob_tau, 0.05, 3.0, compiled=compiled) is None
+
+
 def test_moving_ball_compiled_equals_numpy():
     rng = np.random.default_rng(2)
     c, v, r = np.array([5.0, -3.0, 2.0]), np.array([1.0, -0.5, 0.2]), 6.0

@@ -7,7 +7,9 @@ components of an edge list by union–find, numbered by first appearance (what
 ``scipy.sparse.csgraph.connected_components`` and a renumbering give). ``plane_scatter``
 and ``huber_weights`` are the sums of one IRLS step of ``registration._moving_plane``,
 ``ball_system`` the residuals and normal equations of ``registration._moving_ball``.
-``ransac_inliers`` scores the four-point hypotheses of ``registration._ransac_plane``.
+``ransac_inliers`` scores the four-point hypotheses of ``registration._ransac_plane``,
+``moving_plane`` is the whole of ``registration._moving_plane`` (its IRLS, Hessian and
+residual scale, ``residual_scale``).
 """
 
 from __future__ import annotations
@@ -151,6 +153,58 @@ def plane_irls(p, tau, noise, iterations, tolerance, huber_k, mad_to_sigma):
 
 
 @_jit
+def residual_scale(e, noise, mad_to_sigma, p90_to_sigma):
+    """``registration._scale`` of |e| (m,): max(MAD σ, p90 / 1.645, noise)."""
+    if e.shape[0] == 0:
+        return math.inf
+    s = np.sort(e)
+    h = (s.shape[0] - 1) * 0.9
+    lo = int(math.floor(h))
+    hi = min(lo + 1, s.shape[0] - 1)
+    p90 = s[lo] + (h - lo) * (s[hi] - s[lo])
+    return max(max(mad_to_sigma * np.median(s), p90 / p90_to_sigma), noise)
+
+
+@_jit
+def moving_plane(
+    p, tau, noise, speed, min_pings, limits, iterations, tolerance, huber_k, mad_to_sigma
+):
+    """``registration._moving_plane`` in one call: (ok, n, u, d, scale, var_u, pings);
+    ``limits`` = (MIN_PLANE_POINTS, MIN_CLOUDS, PLANAR_RATIO, max condition, P90_TO_SIGMA)."""
+    min_points, min_clouds, planar_ratio, max_condition, p90_to_sigma = limits
+    n = np.zeros(3)
+    t = np.sort(tau)
+    pings, full, run = 0, 0, 0
+    for r in range(t.shape[0]):
+        run = run + 1 if r and t[r] == t[r - 1] else 1
+        pings += run == 1
+        full += run == min_points  # pings of at least min_points points
+    fail = (False, n, 0.0, 0.0, 0.0, 0.0, pings)
+    if p.shape[0] < min_points or (pings < min_clouds and full < min_pings):
+        return fail
+    a, b, lam, vec, e, w = plane_irls(p, tau, noise, iterations, tolerance, huber_k, mad_to_sigma)
+    n[:] = vec[:, 0]
+    if lam[0] > planar_ratio**2 * lam[1]:
+        return fail
+    H = np.zeros((4, 4))
+    J = np.empty(4)
+    for r in range(p.shape[0]):
+        J[0] = p[r, 0] * vec[0, 1] + p[r, 1] * vec[1, 1] + p[r, 2] * vec[2, 1]
+        J[1] = p[r, 0] * vec[0, 2] + p[r, 1] * vec[1, 2] + p[r, 2] * vec[2, 2]
+        J[2], J[3] = -tau[r], -1.0
+        for c in range(4):
+            for k in range(4):
+                H[c, k] += w[r] * J[c] * J[k]
+    mu = np.abs(np.linalg.eigvalsh(H))
+    if not mu.min() > 0.0 or mu.max() / mu.min() > max_condition:
+        return fail
+    scale = residual_scale(e, noise, mad_to_sigma, p90_to_sigma)
+    cov = scale**2 * np.linalg.inv(H)
+    var_u = cov[2, 2] + (cov[0, 0] + cov[1, 1]) * speed**2
+    return True, n, a @ n, b @ n, scale, var_u, pings
+
+
+@_jit
 def ball_system(q, tau, x, noise, huber_k, mad_to_sigma):
     """``registration._moving_ball``'s residual e = ‖q − c − v·τ‖ − R (k = q.shape[1]
     dimensions, x = (c, v, R)) and its Huber-weighted normal equations: e, H = JᵀWJ,
@@ -286,6 +340,8 @@ def _warm_up() -> None:
     huber_weights(np.ones(4), 0.05, 1.345, 1.4826, w)
     ball_system(p, tau, np.zeros(7), 0.05, 1.345, 1.4826)
     ball_system(np.ascontiguousarray(p[:, :2]), tau, np.zeros(5), 0.05, 1.345, 1.4826)
+    moving_plane(p, tau, 0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
+    residual_scale(np.ones(4), 0.05, 1.4826, 1.645)
     rows = np.column_stack([p, -tau, -np.ones(4)])
     ransac_inliers(rows, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
 

@@ -48,12 +48,15 @@ ignores z, so points of one ping within the fit bound horizontally count once: m
 before, a sphere seen by two beams of one azimuth per ping (12 points, 6 independent)
 taken for a cylinder with a velocity 1.4 m/s off and a standard deviation of 0.05 m/s.
 
-Compiled steps. The IRLS of a moving plane and the residuals and normal equations of a
-moving ball run in numba (``_kernels``); numpy keeps the ball's solves. They add in
-another order than numpy's BLAS: equal to rounding (measured: per-point velocities
-within 1.3e-13 m/s, trajectories of the 12 bundled scenarios bit-identical, paired
-sweeps of 210 episodes with either sonar identical). ``compiled=False`` runs the
-literal numpy steps (the tests compare both).
+Compiled steps. A moving plane (its IRLS, Hessian and residual scale), the scoring of
+RANSAC's hypotheses and the residuals and normal equations of a moving ball run in numba
+(``_kernels``); numpy keeps the ball's solves and RANSAC's draws. They add in another
+order than numpy's BLAS: equal to rounding (measured: per-point velocities within
+1.3e-13 m/s, trajectories of the 12 bundled scenarios bit-identical, paired sweeps of
+210 episodes with either sonar identical; with the whole moving plane compiled, their
+recorded obstacle velocities within 4e-17 m/s). RANSAC's null vectors come from 4 × 4
+minors, not an SVD: the same inlier sets but at the bound's rounding. ``compiled=False``
+runs the literal numpy steps (the tests compare both).
 """
 
 from __future__ import annotations
@@ -84,6 +87,7 @@ FACE_PINGS = 2  # pings (of MIN_PLANE_POINTS points each) a further face of a se
 POINTS_PER_PARAMETER = 2  # a fit needs at least this many residuals per parameter
 PARAMETERS = {"plane": 4, "cylinder": 5, "sphere": 7}  # (n, u, d); (c, v, R) in 2-D; in 3-D
 P90_TO_SIGMA = 1.645  # 90th percentile of |e| over σ, Gaussian
+MAX_CONDITION = 1e10  # of a Hessian: above it, singular
 
 
 @dataclass(frozen=True, eq=False)
@@ -310,19 +314,36 @@ def _moving_plane(
 
     ``min_pings`` below ``MIN_CLOUDS`` (``_planes``, faces after the first): that many
     pings of at least ``MIN_PLANE_POINTS`` points each are enough (no stray point).
-    ``compiled``: the IRLS steps in numba (``_plane_irls``), else in numpy."""
+    ``compiled``: all of it in numba (``_kernels.moving_plane``: equal to rounding),
+    else in numpy."""
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        ok, n, u, d, scale, var_u, pings = _kernels.moving_plane(
+            np.ascontiguousarray(p),
+            np.ascontiguousarray(tau),
+            noise,
+            speed,
+            min_pings,
+            (MIN_PLANE_POINTS, MIN_CLOUDS, PLANAR_RATIO, MAX_CONDITION, P90_TO_SIGMA),
+            GN_ITERATIONS,
+            WEIGHT_TOLERANCE,
+            HUBER_K,
+            MAD_TO_SIGMA,
+        )
+        return _MovingPlane(n, u, d, scale, var_u, pings) if ok else None
     times, counts = np.unique(tau, return_counts=True)
     if len(p) < MIN_PLANE_POINTS:
         return None
     if len(times) < MIN_CLOUDS and np.count_nonzero(counts >= MIN_PLANE_POINTS) < min_pings:
         return None  # u from fewer pings: one stray point of another ping would set it
-    a, b, lam, vec, e, w = _plane_irls(p, tau, noise, compiled)
+    a, b, lam, vec, e, w = _plane_irls(p, tau, noise, compiled=False)
     n = vec[:, 0]
     if lam[0] > PLANAR_RATIO**2 * lam[1]:
         return None
     J = np.column_stack([p @ vec[:, 1], p @ vec[:, 2], -tau, -np.ones_like(tau)])
     H = (J * w[:, None]).T @ J
-    if _condition(H) > 1e10:
+    if _condition(H) > MAX_CONDITION:
         return None
     scale = _scale(np.abs(e), noise)
     cov = scale**2 * np.linalg.inv(H)
@@ -573,14 +594,14 @@ def _gauss_newton(system, x: FloatArray, noise: float):
     weights of e; (x, covariance σ²·(JᵀWJ)⁻¹, σ) or None if singular."""
     for _ in range(GN_ITERATIONS):
         e, H, g = system(x)
-        if _condition(H) > 1e10:
+        if _condition(H) > MAX_CONDITION:
             return None
         step = np.linalg.solve(H, g)
         x = x - step
         if np.linalg.norm(step) < 1e-6:
             break
     e, H, _ = system(x)
-    if _condition(H) > 1e10:
+    if _condition(H) > MAX_CONDITION:
         return None
     scale = _scale(np.abs(e), noise)
     return x, scale**2 * np.linalg.inv(H), scale
