@@ -412,16 +412,18 @@ class Tracker:
             for cloud in history:
                 cloud.normals = np.repeat(fit.normals[:1], len(cloud.points), axis=0)
             return
-        tree = cKDTree(newest.points)
-        for cloud in history:
-            moved = cloud.points + fit.velocity * (newest.time - cloud.time)
-            ranges = np.linalg.norm(cloud.points - cloud.sensor, axis=1)
-            radius = np.maximum(cluster_distance(ranges, self.config.ray_spacing), OBLIQUE_MAX)
-            d, j = tree.query(moved)
-            near = d <= radius
-            normals = cloud.surface_normals().copy()
-            normals[near] = fit.normals[j[near]]
-            cloud.normals = normals
+        sizes = [len(cloud.points) for cloud in history]
+        points = np.vstack([cloud.points for cloud in history])
+        ages = np.repeat([newest.time - cloud.time for cloud in history], sizes)
+        sensors = np.repeat([cloud.sensor for cloud in history], sizes, axis=0)
+        ranges = np.linalg.norm(points - sensors, axis=1)
+        radius = np.maximum(cluster_distance(ranges, self.config.ray_spacing), OBLIQUE_MAX)
+        d, j = cKDTree(newest.points).query(points + fit.velocity * ages[:, None])  # moved on
+        near = d <= radius
+        normals = np.vstack([cloud.surface_normals() for cloud in history])
+        normals[near] = fit.normals[j[near]]
+        for cloud, own in zip(history, np.split(normals, np.cumsum(sizes)[:-1]), strict=True):
+            cloud.normals = own
 
     def _space_out(self, tr: Track) -> None:
         """Keep the newest ``MODEL_PINGS`` clouds and older ones evenly spaced in time."""
