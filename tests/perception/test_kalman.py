@@ -38,3 +38,25 @@ def test_a_measurement_along_the_normal_still_updates_it():
     assert kf.update(np.array([0.0, 0.02, 0.0]), Y, np.array([4e-4]))
     assert 0.0 < kf.v[1] < 0.02
     assert kf.std_along(Y.T)[0] < sd_before + 0.05 * 1.0  # process noise of one second
+
+
+def test_compiled_update_equals_numpy():
+    # random fits along one to three directions, with outliers: three in a row restart
+    rng = np.random.default_rng(4)
+    truth = np.array([1.0, -2.0, 0.3])
+    filters = [VelocityKF(3.0, 0.05, compiled=c) for c in (False, True)]
+    outcomes = [[], []]
+    for k in range(60):
+        r = int(rng.integers(1, 4))
+        d = np.linalg.qr(rng.normal(size=(3, 3)))[0][:, :r]
+        var = rng.uniform(1e-4, 1e-2, r)
+        z = truth + rng.normal(0.0, 0.005, 3) + (8.0 if k in (20, 21, 22, 40) else 0.0)
+        for kf, out in zip(filters, outcomes, strict=True):
+            kf.predict(1.0)
+            out.append(kf.update(z, d, var))
+    ref, got = filters
+    assert outcomes[0] == outcomes[1] and ref.rejected == got.rejected >= 4
+    assert not outcomes[0][20] and outcomes[0][22]  # the third outlier in a row restarts
+    np.testing.assert_allclose(got.v, ref.v, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.P, ref.P, rtol=1e-9, atol=1e-15)
+    assert np.allclose(ref.v, truth, atol=0.1)

@@ -9,7 +9,7 @@ and ``huber_weights`` are the sums of one IRLS step of ``registration._moving_pl
 ``ball_system`` the residuals and normal equations of ``registration._moving_ball``.
 ``ransac_inliers`` scores the four-point hypotheses of ``registration._ransac_plane``,
 ``moving_plane`` is the whole of ``registration._moving_plane`` (its IRLS, Hessian and
-residual scale, ``residual_scale``).
+residual scale, ``residual_scale``), ``velocity_update`` that of ``kalman.VelocityKF``.
 """
 
 from __future__ import annotations
@@ -326,6 +326,41 @@ def ransac_inliers(A, picks, bound):
     return inlier
 
 
+@_jit
+def velocity_update(v, P, z, H, variances, prior_var, gate, restart, angle_var, near_prior):
+    """``kalman.VelocityKF.update`` of v (3,), P (3, 3) by z along the rows of H (r, 3):
+    (outlier, fused, v, P); an outlier is fused only if ``restart`` (from the prior)."""
+    y = H @ (z - v)
+    M = P + np.outer(v, v)
+    tangential = np.trace(M) - np.diag(H @ M @ H.T)
+    R = np.diag(variances)
+    R_angle = np.diag(variances + angle_var * tangential)
+    S = H @ P @ H.T + R
+    outlier = y @ np.linalg.solve(S, y) > gate
+    if outlier and not restart:
+        return True, False, v, P
+    if outlier:
+        P = prior_var * np.eye(3)
+        S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    N = _unobserved(P, H, R_angle, prior_var, near_prior)
+    K = K - N @ (N.T @ K)
+    IKH = np.eye(3) - K @ H
+    return outlier, True, v + K @ y, IKH @ P @ IKH.T + K @ R @ K.T
+
+
+@_jit
+def _unobserved(P, H, R, prior_var, near_prior):
+    """``kalman.VelocityKF._unobserved``: (3, m) directions left at the prior."""
+    lam, vec = np.linalg.eigh(P)
+    U = np.ascontiguousarray(vec[:, lam >= near_prior * prior_var])
+    if not U.shape[1]:
+        return U
+    A = H @ U
+    mu, w = np.linalg.eigh(A.T @ np.linalg.solve(R, A))
+    return U @ np.ascontiguousarray(w[:, mu * prior_var < 1.0])
+
+
 def _warm_up() -> None:
     """Compile (or load from the cache) every kernel for the argument types the perception
     passes, now: segmentation imports this module at the first ping, registration's fits
@@ -342,6 +377,8 @@ def _warm_up() -> None:
     ball_system(np.ascontiguousarray(p[:, :2]), tau, np.zeros(5), 0.05, 1.345, 1.4826)
     moving_plane(p, tau, 0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
     residual_scale(np.ones(4), 0.05, 1.4826, 1.645)
+    H = np.array([[0.0, 1.0, 0.0]])
+    velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
     rows = np.column_stack([p, -tau, -np.ones(4)])
     ransac_inliers(rows, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
 

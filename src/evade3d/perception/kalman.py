@@ -47,13 +47,16 @@ NEAR_PRIOR = 0.5  # P / prior variance at least this along a direction: never ob
 
 
 class VelocityKF:
-    """Velocity filter; ``prior_std`` [m/s] per axis at birth, ``accel_std`` [m/s²]."""
+    """Velocity filter; ``prior_std`` [m/s] per axis at birth, ``accel_std`` [m/s²];
+    ``compiled``: ``update`` in one numba call (``_kernels.velocity_update``: equal to
+    rounding), else the numpy steps."""
 
-    def __init__(self, prior_std: float, accel_std: float) -> None:
+    def __init__(self, prior_std: float, accel_std: float, compiled: bool = True) -> None:
         self.prior_var = prior_std**2
         self.v = np.zeros(3)
         self.P = self.prior_var * np.eye(3)
         self.accel_var = accel_std**2
+        self.compiled = compiled
         self.updates = 0
         self.rejected = 0
         self._streak = 0
@@ -76,35 +79,65 @@ class VelocityKF:
         r = directions.shape[1]
         if r == 0:
             return False
-        H = directions.T
-        y = H @ (z - self.v)
-        # a fitted normal is off by ~NORMAL_ANGLE_STD: the velocity along the surface
-        # then enters n·v as noise (its second moment P + v vᵀ, off n)
-        M = self.P + np.outer(self.v, self.v)
-        tangential = np.trace(M) - np.einsum("ki,ij,kj->k", H, M, H)
-        R = np.diag(variances)
-        R_angle = np.diag(variances + NORMAL_ANGLE_STD**2 * tangential)
-        S = H @ self.P @ H.T + R
-        if float(y @ np.linalg.solve(S, y)) > GATE_CHI2[r]:
+        restart = self._streak + 1 >= RESTART_AFTER  # if this one is an outlier too
+        step = self._compiled_step if self.compiled else self._step
+        outlier, fused, v, P = step(z, directions.T, variances, restart)
+        if outlier:
             self.rejected += 1
             self._streak += 1
-            if self._streak < RESTART_AFTER:
-                return False
-            self.P = self.prior_var * np.eye(3)  # the estimate itself is wrong: restart
-            S = H @ self.P @ H.T + R
+        if not fused:
+            return False
         self._streak = 0
-        K = self.P @ H.T @ np.linalg.inv(S)
-        N = self._unobserved(H, R_angle)  # with the normal's error: what it cannot tell
-        K = K - N @ (N.T @ K)  # no state change along them (module docstring: leaks)
-        self.v = self.v + K @ y
-        IKH = np.eye(3) - K @ H
-        self.P = IKH @ self.P @ IKH.T + K @ R @ K.T  # Joseph form
+        self.v, self.P = v, P
         self.updates += 1
         return True
 
-    def _unobserved(self, H: FloatArray, R: FloatArray) -> FloatArray:
-        """(3, m) orthonormal directions left at the prior by a measurement (H, R)."""
-        lam, vec = np.linalg.eigh(self.P)
+    def _compiled_step(self, z, H, variances, restart):
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        return _kernels.velocity_update(
+            self.v,
+            self.P,
+            np.asarray(z, dtype=float),
+            np.ascontiguousarray(H, dtype=float),
+            np.asarray(variances, dtype=float),
+            self.prior_var,
+            GATE_CHI2[H.shape[0]],
+            restart,
+            NORMAL_ANGLE_STD**2,
+            NEAR_PRIOR,
+        )
+
+    def _step(
+        self, z: FloatArray, H: FloatArray, variances: FloatArray, restart: bool
+    ) -> tuple[bool, bool, FloatArray, FloatArray]:
+        """(outlier, fused, v, P) of one measurement z along the rows of H (r, 3); an
+        outlier is fused, from the prior, only if ``restart``."""
+        P = self.P
+        y = H @ (z - self.v)
+        # a fitted normal is off by ~NORMAL_ANGLE_STD: the velocity along the surface
+        # then enters n·v as noise (its second moment P + v vᵀ, off n)
+        M = P + np.outer(self.v, self.v)
+        tangential = np.trace(M) - np.einsum("ki,ij,kj->k", H, M, H)
+        R = np.diag(variances)
+        R_angle = np.diag(variances + NORMAL_ANGLE_STD**2 * tangential)
+        S = H @ P @ H.T + R
+        outlier = float(y @ np.linalg.solve(S, y)) > GATE_CHI2[len(y)]
+        if outlier and not restart:
+            return True, False, self.v, P
+        if outlier:
+            P = self.prior_var * np.eye(3)  # the estimate itself is wrong: restart
+            S = H @ P @ H.T + R
+        K = P @ H.T @ np.linalg.inv(S)
+        N = self._unobserved(P, H, R_angle)  # with the normal's error: what it cannot tell
+        K = K - N @ (N.T @ K)  # no state change along them (module docstring: leaks)
+        IKH = np.eye(3) - K @ H
+        return outlier, True, self.v + K @ y, IKH @ P @ IKH.T + K @ R @ K.T  # Joseph form
+
+    def _unobserved(self, P: FloatArray, H: FloatArray, R: FloatArray) -> FloatArray:
+        """(3, m) orthonormal directions left at the prior (covariance P) by a
+        measurement (H, R)."""
+        lam, vec = np.linalg.eigh(P)
         U = vec[:, lam >= NEAR_PRIOR * self.prior_var]
         if not U.shape[1]:
             return U
