@@ -13,6 +13,7 @@ from evade3d.config import BoxConfig, ControllerConfig, CylinderConfig, SonarCon
 from evade3d.perception.paper import MotionStatus, PaperVelocityEstimator
 from evade3d.perception.segmentation import euclidean_clusters
 from evade3d.perception.tracked import TrackedPerception, ray_spacing
+from evade3d.perception.tracking import local_normals
 from evade3d.sim import simulate
 from evade3d.sonar import Sonar
 from evade3d.world import World
@@ -231,3 +232,18 @@ def test_velocity_error_targets_on_scenarios(name):
     assert med <= 0.1 and p95 <= 0.3, errs
     if statics:
         assert np.median(statics) <= 0.05, statics
+
+
+def test_local_normals_compiled_equals_numpy(box):
+    # a box's surface: its faces planar, its edges and corners not (the view direction)
+    rng = np.random.default_rng(6)
+    pts = box(rng, 400, size=(8.0, 5.0, 3.0)) + rng.normal(0.0, 0.01, (400, 3))
+    sensor = np.array([30.0, -10.0, 5.0])
+    radius = np.full(400, 1.5)
+    ref = local_normals(pts, pts, sensor, radius, compiled=False)
+    got = local_normals(pts, pts, sensor, radius, compiled=True)
+    view = (pts - sensor) / np.linalg.norm(pts - sensor, axis=1, keepdims=True)
+    fitted = np.any(ref != view, axis=1)
+    assert 0.5 < fitted.mean() < 1.0  # most points have a normal, some do not
+    np.testing.assert_array_equal(np.any(got != view, axis=1), fitted)
+    np.testing.assert_allclose(np.abs(np.sum(got * ref, axis=1)), 1.0, rtol=0, atol=1e-9)

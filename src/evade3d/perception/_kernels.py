@@ -9,7 +9,8 @@ and ``huber_weights`` are the sums of one IRLS step of ``registration._moving_pl
 ``ball_system`` the residuals and normal equations of ``registration._moving_ball``.
 ``ransac_inliers`` scores the four-point hypotheses of ``registration._ransac_plane``,
 ``moving_plane`` is the whole of ``registration._moving_plane`` (its IRLS, Hessian and
-residual scale, ``residual_scale``), ``velocity_update`` that of ``kalman.VelocityKF``.
+residual scale, ``residual_scale``), ``velocity_update`` that of ``kalman.VelocityKF``,
+``planar_normals`` the eigen-decompositions of ``tracking.local_normals`` (``eigh3``).
 """
 
 from __future__ import annotations
@@ -361,6 +362,59 @@ def _unobserved(P, H, R, prior_var, near_prior):
     return U @ np.ascontiguousarray(w[:, mu * prior_var < 1.0])
 
 
+@_jit
+def eigh3(a):
+    """Eigen-decomposition of a symmetric 3 × 3 matrix by cyclic Jacobi rotations (what
+    ``np.linalg.eigh`` gives, to rounding and the sign of each vector): ascending
+    eigenvalues (3,) and unit eigenvectors as the columns of a (3, 3)."""
+    a = a.copy()
+    vec = np.eye(3)
+    for _ in range(32):
+        off = a[0, 1] ** 2 + a[0, 2] ** 2 + a[1, 2] ** 2
+        if off <= 1e-34 * (a[0, 0] ** 2 + a[1, 1] ** 2 + a[2, 2] ** 2):
+            break
+        for p, q in ((0, 1), (0, 2), (1, 2)):
+            if a[p, q] == 0.0:
+                continue
+            theta = (a[q, q] - a[p, p]) / (2.0 * a[p, q])
+            t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+            c = 1.0 / math.sqrt(t * t + 1.0)
+            s = t * c
+            for m in (a, vec):  # columns p, q of a and vec: times the rotation
+                for k in range(3):
+                    mp, mq = m[k, p], m[k, q]
+                    m[k, p], m[k, q] = c * mp - s * mq, s * mp + c * mq
+            for k in range(3):  # rows p, q of a: the rotation's transpose times them
+                ap, aq = a[p, k], a[q, k]
+                a[p, k], a[q, k] = c * ap - s * aq, s * ap + c * aq
+            a[p, q] = a[q, p] = 0.0
+    lam = np.array([a[0, 0], a[1, 1], a[2, 2]])
+    order = np.argsort(lam)
+    return lam[order], np.ascontiguousarray(vec[:, order])
+
+
+@_jit
+def planar_normals(cloud, neighbours, rows, normals, planar_ratio, linear_ratio):
+    """``tracking.local_normals``' step: for each i, the least-variance axis of the points
+    ``cloud[neighbours[i]]`` into ``normals[rows[i]]`` if they spread as a patch of surface
+    (λ_min ≤ ``planar_ratio`` · λ_mid and λ_mid ≥ ``linear_ratio`` · λ_max)."""
+    k = neighbours.shape[1]
+    for i in range(neighbours.shape[0]):
+        mean = np.zeros(3)
+        for n in range(k):
+            mean += cloud[neighbours[i, n]]
+        mean /= k
+        scatter = np.zeros((3, 3))
+        for n in range(k):
+            dev = cloud[neighbours[i, n]] - mean
+            for c in range(3):
+                for d in range(3):
+                    scatter[c, d] += dev[c] * dev[d]
+        lam, vec = eigh3(scatter)
+        if lam[0] <= planar_ratio * lam[1] and lam[1] >= linear_ratio * lam[2]:
+            normals[rows[i]] = vec[:, 0]
+
+
 def _warm_up() -> None:
     """Compile (or load from the cache) every kernel for the argument types the perception
     passes, now: segmentation imports this module at the first ping, registration's fits
@@ -378,6 +432,7 @@ def _warm_up() -> None:
     moving_plane(p, tau, 0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
     residual_scale(np.ones(4), 0.05, 1.4826, 1.645)
     H = np.array([[0.0, 1.0, 0.0]])
+    planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
     rows = np.column_stack([p, -tau, -np.ones(4)])
     ransac_inliers(rows, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)

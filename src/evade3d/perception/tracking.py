@@ -105,13 +105,19 @@ could see from that pose, ignoring occlusion (``Sonar.in_field_of_view``)."""
 
 
 def local_normals(
-    points: FloatArray, cluster: FloatArray, sensor: FloatArray, radius: FloatArray
+    points: FloatArray,
+    cluster: FloatArray,
+    sensor: FloatArray,
+    radius: FloatArray,
+    compiled: bool = True,
 ) -> FloatArray:
     """(n, 3) unit surface normals at ``points`` from their ping's whole ``cluster``: the
     least-variance axis of the ``NORMAL_NEIGHBOURS`` nearest cluster points where all of
     them are within ``radius`` (n,) m and spread as a patch of surface
     (``registration.PLANAR_RATIO``, ``LINEAR_RATIO``); elsewhere (a column of beams, an
-    isolated hit, a sparse sonar) the view direction from ``sensor``."""
+    isolated hit, a sparse sonar) the view direction from ``sensor``. ``compiled``: the
+    scatter and its eigen-decomposition in numba (``_kernels.planar_normals``: Jacobi
+    rotations, equal to rounding; a normal's sign may differ), else numpy's."""
     view = points - sensor
     view = view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
     k = NORMAL_NEIGHBOURS
@@ -120,6 +126,12 @@ def local_normals(
     d, j = cKDTree(cluster).query(points, k=k)
     full = d[:, -1] <= radius
     if not full.any():
+        return view
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        rows = np.flatnonzero(full)
+        _kernels.planar_normals(cluster, j[rows], rows, view, PLANAR_RATIO, LINEAR_RATIO)
         return view
     nb = cluster[j[full]]
     dev = nb - nb.mean(axis=1, keepdims=True)
