@@ -332,48 +332,67 @@ class Tracker:
         gate = np.zeros((m, n))
         if not m or not n:
             return cost, gate, same
-        reach = [
-            float(cluster_distance(median(ranges[idx]), self.config.ray_spacing))
-            for idx in clusters
-        ]
+        reach = cluster_distance(
+            np.array([median(ranges[idx]) for idx in clusters]), self.config.ray_spacing
+        )
         seen = [points[thin(idx)] for idx in clusters]
         trees = [cKDTree(q) for q in seen]
-        every = np.vstack(seen)  # every cluster's points: one query and test per track
+        every = np.vstack(seen)  # every cluster's points: one query per track
         ends = np.cumsum([len(q) for q in seen])
-        fov = self.field_of_view
+        moved = [tr.now(tr.clouds[-1], time) for tr in self.tracks]
+        age = np.array([time - tr.clouds[-1].time for tr in self.tracks])
+        sigma = np.sqrt(np.linalg.eigvalsh(np.array([tr.kf.P for tr in self.tracks]))[:, -1]) * age
+        in_now, in_then = self._overlaps(ping, moved, every)
         for c, tr in enumerate(self.tracks):
-            newest = tr.clouds[-1]
-            moved = tr.now(newest, time)
-            age = time - newest.time
-            sigma = math.sqrt(float(np.linalg.eigvalsh(tr.kf.P)[-1])) * age
-            in_now = in_then = None  # the track's points this ping could have seen, and
-            if fov is not None and pose is not None:  # the clusters' its newest ping could
-                in_now = fov(sensor, *pose, moved)
-                if newest.pose is not None:
-                    in_then = fov(newest.sensor, *newest.pose, every - tr.kf.v * age)
-            normals = newest.surface_normals()
-            ahead_all, near_all = cKDTree(moved).query(every)  # cluster -> track
+            normals = tr.clouds[-1].surface_normals()
+            ahead_all, near_all = cKDTree(moved[c]).query(every)  # cluster -> track
+            now_enough = in_now[c] is not None and in_now[c].sum() >= MIN_OVERLAP
             for r, q in enumerate(seen):
                 rows = slice(ends[r] - len(q), ends[r])
                 ahead, near = ahead_all[rows], near_all[rows]
                 same[r, c] = median(ahead)
                 contact = np.inf
                 if reach[r] <= OBLIQUE_MAX:  # a resolved cluster: containment is identity
-                    back, _ = trees[r].query(moved)  # track -> cluster
+                    back, _ = trees[r].query(moved[c])  # track -> cluster
                     same[r, c] = min(same[r, c], median(back))
-                    if in_now is not None and in_now.sum() >= MIN_OVERLAP:
-                        same[r, c] = min(same[r, c], median(back[in_now]))
-                    if in_then is not None and in_then[rows].sum() >= MIN_OVERLAP:
-                        same[r, c] = min(same[r, c], median(ahead[in_then[rows]]))
+                    if now_enough:
+                        same[r, c] = min(same[r, c], median(back[in_now[c]]))
+                    if in_then[c] is not None and in_then[c][rows].sum() >= MIN_OVERLAP:
+                        same[r, c] = min(same[r, c], median(ahead[in_then[c][rows]]))
                     touch = ahead <= OBLIQUE_MAX  # where the two patches meet
                     if touch.sum() >= MIN_OVERLAP:
                         j = near[touch]
-                        off = np.abs(np.sum(normals[j] * (q[touch] - moved[j]), axis=1))
-                        if median(off) <= reach[r]:  # on the track's surface
-                            contact = median(off)
+                        off = median(np.abs(np.sum(normals[j] * (q[touch] - moved[c][j]), axis=1)))
+                        if off <= reach[r]:  # on the track's surface
+                            contact = off
                 cost[r, c] = min(same[r, c], contact)
-                gate[r, c] = reach[r] + GATE_SIGMAS * sigma
+                gate[r, c] = reach[r] + GATE_SIGMAS * sigma[c]
         return cost, gate, same
+
+    def _overlaps(
+        self, ping: _Ping, moved: list[FloatArray], every: FloatArray
+    ) -> tuple[list[np.ndarray | None], list[np.ndarray | None]]:
+        """Per track: which of its newest points, ``moved`` on to now, this ping could
+        see; and which of the clusters' points ``every``, moved back by its velocity, its
+        newest ping could have seen (None without a ``field_of_view`` or the poses). One
+        field-of-view test per pose: tracks last seen at one ping share its pose."""
+        fov, n = self.field_of_view, len(self.tracks)
+        if fov is None or ping.pose is None:
+            return [None] * n, [None] * n
+        ends = np.cumsum([len(x) for x in moved])[:-1]
+        in_now = np.split(fov(ping.sensor, *ping.pose, np.vstack(moved)), ends)
+        in_then: list[np.ndarray | None] = [None] * n
+        last_seen: dict[float, list[int]] = {}
+        for c, tr in enumerate(self.tracks):
+            if tr.clouds[-1].pose is not None:
+                last_seen.setdefault(tr.clouds[-1].time, []).append(c)
+        for cs in last_seen.values():
+            then = self.tracks[cs[0]].clouds[-1]
+            back = [every - self.tracks[c].kf.v * (ping.time - then.time) for c in cs]
+            tests = np.split(fov(then.sensor, *then.pose, np.vstack(back)), len(cs))
+            for c, test in zip(cs, tests, strict=True):
+                in_then[c] = test
+        return in_now, in_then
 
     def _cloud(self, ping: _Ping, idx: np.ndarray) -> Cloud:
         """The stored cloud of a track's points ``idx`` (sorted) of this ping: at most
