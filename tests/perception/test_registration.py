@@ -3,6 +3,7 @@
 import numpy as np
 
 from evade3d.perception.registration import (
+    _four_point_samples,
     _moving_ball,
     _moving_plane,
     _plane_irls,
@@ -101,3 +102,11 @@ def test_ransac_plane_needs_a_rank_four_sample():
     tau = np.zeros(12)
     for compiled in (False, True):
         assert _ransac_plane(p, tau, 0.2, np.random.default_rng(0), compiled=compiled) is None
+
+
+def test_four_point_samples_are_distinct_and_drawn_alike():
+    for m in (6, 9, 300):  # few points: most first draws repeat one
+        ref = _four_point_samples(m, np.random.default_rng(m), compiled=False)
+        got = _four_point_samples(m, np.random.default_rng(m), compiled=True)
+        np.testing.assert_array_equal(got, ref)
+        assert all(len(set(row)) == 4 for row in got.tolist()) and got.max() < m

@@ -292,14 +292,29 @@ def _count_within(cols, x, bound, inlier):
 
 
 @_jit
-def ransac_inliers(A, picks, bound):
-    """(m,) bool: the rows of ``A`` (m, 5) within ``bound`` of the hypothesis of the rows
-    ``picks`` (S, 4) with the most such rows (the first of equals); all False if none has
-    rank 4. A hypothesis is the null vector x of its four rows (their signed 4 × 4
-    minors) over ‖x[:3]‖, a unit normal; rank 4 unless ‖x‖ ≤ 1e-9·‖rows‖_F⁴ (implied by
-    the numpy path's s₄ ≤ 1e-9·s₁, as ‖x‖ = s₁s₂s₃s₄) or ‖x[:3]‖ ≤ 1e-6·‖x‖."""
-    m = A.shape[0]
-    cols = np.ascontiguousarray(A.T)  # (5, m): the sums below run along rows of A
+def repeated_rows(picks):
+    """Indices of the rows of ``picks`` (S, k) that hold some value twice."""
+    again = np.zeros(picks.shape[0], dtype=np.bool_)
+    for s in range(picks.shape[0]):
+        for a in range(picks.shape[1]):
+            for b in range(a):
+                again[s] |= picks[s, a] == picks[s, b]
+    return np.flatnonzero(again)
+
+
+@_jit
+def ransac_inliers(p, tau, picks, bound):
+    """(m,) bool: the points of ``p`` (m, 3), ``tau`` (m,) within ``bound`` of the moving
+    plane through the points ``picks`` (S, 4) that has the most such points (the first of
+    equals); all False if none has rank 4. A hypothesis is the null vector x of its four
+    rows of A = [p, −τ, −1] (their signed 4 × 4 minors) over ‖x[:3]‖, a unit normal;
+    rank 4 unless ‖x‖ ≤ 1e-9·‖rows‖_F⁴ (implied by the numpy path's s₄ ≤ 1e-9·s₁, as
+    ‖x‖ = s₁s₂s₃s₄) or ‖x[:3]‖ ≤ 1e-6·‖x‖."""
+    m = p.shape[0]
+    cols = np.empty((5, m))  # Aᵀ: the sums below run along the rows of A
+    cols[:3] = p.T
+    cols[3] = -tau
+    cols[4] = -1.0
     rows = np.empty((4, 5))
     x = np.empty(5)
     best = np.zeros(5)
@@ -307,7 +322,7 @@ def ransac_inliers(A, picks, bound):
     inlier = np.zeros(m, dtype=np.bool_)
     for s in range(picks.shape[0]):
         for r in range(4):
-            rows[r] = A[picks[s, r]]
+            rows[r] = cols[:, picks[s, r]]
         frob = np.sum(rows * rows)
         for j in range(5):
             x[j] = (1.0 - 2.0 * (j % 2)) * _minor4(rows, j)
@@ -434,8 +449,8 @@ def _warm_up() -> None:
     H = np.array([[0.0, 1.0, 0.0]])
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
-    rows = np.column_stack([p, -tau, -np.ones(4)])
-    ransac_inliers(rows, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
+    ransac_inliers(p, tau, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
+    repeated_rows(np.array([[0, 1, 2, 3]], dtype=np.int64))
 
 
 _warm_up()

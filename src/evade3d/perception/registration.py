@@ -421,19 +421,13 @@ def _ransac_plane(
     m = len(p)
     if m < MIN_PLANE_POINTS:
         return None
-    A = np.column_stack([p, -tau, -np.ones(m)])  # (m, 5): A·(n, u, d) = 0 on the plane
-    picks = rng.integers(0, m, (RANSAC_SAMPLES, 4))
-    while True:  # redraw samples with a repeated point: uniform over 4-point subsets
-        s = np.sort(picks, axis=1)
-        again = np.flatnonzero((s[:, 1:] == s[:, :-1]).any(axis=1))
-        if not len(again):
-            break
-        picks[again] = rng.integers(0, m, (len(again), 4))
+    picks = _four_point_samples(m, rng, compiled)
     if compiled:
         from evade3d.perception import _kernels  # numba: imported on first use only
 
-        idx = np.flatnonzero(_kernels.ransac_inliers(A, picks, bound))
+        idx = np.flatnonzero(_kernels.ransac_inliers(p, tau, picks, bound))
         return idx if len(idx) >= MIN_PLANE_POINTS else None
+    A = np.column_stack([p, -tau, -np.ones(m)])  # (m, 5): A·(n, u, d) = 0 on the plane
     _, sv, vt = np.linalg.svd(A[picks])  # (S, 4, 5)
     x = vt[:, -1, :]  # (S, 5)
     norm = np.linalg.norm(x[:, :3], axis=1)
@@ -445,6 +439,24 @@ def _ransac_plane(
     best = int(np.argmax(inliers.sum(axis=0)))
     idx = np.flatnonzero(inliers[:, best])
     return idx if len(idx) >= MIN_PLANE_POINTS else None
+
+
+def _four_point_samples(m: int, rng: np.random.Generator, compiled: bool = True) -> np.ndarray:
+    """(``RANSAC_SAMPLES``, 4) indices of four distinct points of m each: a sample with a
+    repeated point is drawn again (uniform over 4-point subsets). ``compiled``: the
+    repeats found in numba (``_kernels.repeated_rows``), else by sorting; the same draws."""
+    picks = rng.integers(0, m, (RANSAC_SAMPLES, 4))
+    while True:
+        if compiled:
+            from evade3d.perception import _kernels  # numba: imported on first use only
+
+            again = _kernels.repeated_rows(picks)
+        else:
+            s = np.sort(picks, axis=1)
+            again = np.flatnonzero((s[:, 1:] == s[:, :-1]).any(axis=1))
+        if not len(again):
+            return picks
+        picks[again] = rng.integers(0, m, (len(again), 4))
 
 
 def _planes(
