@@ -153,9 +153,7 @@ def fit_surface(
     if len(clouds) < MIN_CLOUDS:
         return None
     pts = np.vstack(clouds)
-    tau = np.concatenate(
-        [np.full(len(c), t - times[-1]) for c, t in zip(clouds, times, strict=True)]
-    )
+    tau = np.repeat(np.subtract(times, times[-1]), [len(c) for c in clouds])
     centre = pts.mean(axis=0)
     p = pts - centre
     newest = p[len(pts) - len(clouds[-1]) :]
@@ -473,16 +471,17 @@ def _planes(
     left = np.arange(len(p))
     planes: list[_MovingPlane] = []
     while len(planes) < MAX_PLANES and len(left) >= MIN_PLANE_POINTS:
-        idx = _ransac_plane(p[left], tau[left], bound, rng)
+        p_left, tau_left = p[left], tau[left]
+        idx = _ransac_plane(p_left, tau_left, bound, rng)
         if idx is None:
             break
-        pl = _moving_plane(p[left[idx]], tau[left[idx]], noise, speed, FACE_PINGS)
+        pl = _moving_plane(p_left[idx], tau_left[idx], noise, speed, FACE_PINGS)
         if pl is None:
             break
-        near = pl.distance(p[left], tau[left]) <= bound  # refit on the refined inliers
+        near = pl.distance(p_left, tau_left) <= bound  # refit on the refined inliers
         if not np.array_equal(np.flatnonzero(near), idx):  # else the same fit again
-            pl = _moving_plane(p[left[near]], tau[left[near]], noise, speed, FACE_PINGS) or pl
-            near = pl.distance(p[left], tau[left]) <= bound
+            pl = _moving_plane(p_left[near], tau_left[near], noise, speed, FACE_PINGS) or pl
+            near = pl.distance(p_left, tau_left) <= bound
         planes.append(pl)
         left = left[~near]
     if len(planes) < 2 or max(pl.pings for pl in planes) < MIN_CLOUDS:
