@@ -265,6 +265,16 @@ def test_without_a_safe_candidate_it_first_keeps_out_of_the_r_spheres():
     assert hard[np.argmin(widened)] > hard.min() + 0.5
 
 
+def test_with_nothing_seen_heading_away_from_the_goal_it_turns_back():
+    # the trap of the test below with no point at all: the goal-seeking law, as the paper
+    v = np.array([0.0, -1.2, 0.0])  # slow, the goal is at +y
+    d = CostSearch()(situation(v, np.empty((0, 3)), np.zeros(3)))
+    assert d.branch == "goal"
+    turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
+    assert turned == pytest.approx(LIM.max_turn_rate * 1.0)
+    assert d.details["chosen"]["safe"] and np.isfinite(d.details["chosen"]["cost"])
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="not met (a known trap, found in dense-sonar runs): slow and heading away from "
@@ -275,7 +285,8 @@ def test_without_a_safe_candidate_it_first_keeps_out_of_the_r_spheres():
     "checked paper-*-dense seeds collide (measured at 26eba6a); reverted",
 )
 def test_in_free_water_heading_away_from_the_goal_it_turns_back():
-    # slow and heading away from the goal, a few points far off to one side: turning one
+    # slow and heading away from the goal, a few points far off to one side (with none at
+    # all it turns back: the test above): turning one
     # grid step costs more (turn) than it gains (progress ~ cos of the heading error), so
     # without the free-water rule the cost search holds its course for good
     far = Q + np.array([[300.0, 0.0, 0.0], [300.0, 5.0, 0.0]])

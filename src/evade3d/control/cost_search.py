@@ -34,6 +34,12 @@ Cost terms (weights in :class:`CostWeights`):
   term; the same 2 collisions, near misses 61 -> 75; the other six classes' 1,200
   episodes had the same outcomes).
 
+With no point seen or remembered and the goal command clear of the surface, the goal
+command is taken (the paper's goal-seeking law, Eq. 22): slow and heading away from the
+goal, one grid step of turn costs more than the progress it gains (~ the sine of the
+heading error times the speed), so the cost alone holds that course for good (measured:
+``gap`` episodes drifting at min_speed, nothing in view, for 200 s).
+
 A candidate that would end the step above ``min_depth`` (the sea surface, z = 0 by
 default) is never taken while another exists, and one is safe only if the vehicle can
 still level off r below the surface after it (the surface bounds the water like an
@@ -239,7 +245,16 @@ class CostSearch:
                 runner_cost = np.partition(found, 1)[1]
                 if bound[by_bound[lo]] > runner_cost + 1e-9:
                     break
-        if safe.any():
+        if goal_safe and not len(s.points):
+            # nothing seen or remembered: the goal-seeking law (Eq. 22), as in the paper
+            safe[0] = True
+            self._score(
+                s, vel, np.array([0]), (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
+            )
+            order = np.lexsort((np.arange(n), cost, ~safe))
+            order = np.concatenate([[0], order[order != 0]])
+            branch = "goal"
+        elif safe.any():
             order = np.lexsort((np.arange(n), cost, ~safe))
             branch = "goal" if safe[0] and order[0] == 0 else "cost"
         else:  # least intrusion in the next steps, then the most time, then the cost
