@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from evade3d.config import BoxConfig, ControllerConfig, CylinderConfig, SonarConfig, SphereConfig
 from evade3d.perception.paper import MotionStatus, PaperVelocityEstimator
 from evade3d.perception.segmentation import euclidean_clusters
 from evade3d.perception.tracked import TrackedPerception, ray_spacing
-from evade3d.perception.tracking import local_normals
+from evade3d.perception.tracking import local_normals, nearest
 from evade3d.sim import simulate
 from evade3d.sonar import Sonar
 from evade3d.world import World
@@ -247,3 +248,14 @@ def test_local_normals_compiled_equals_numpy(box):
     assert 0.5 < fitted.mean() < 1.0  # most points have a normal, some do not
     np.testing.assert_array_equal(np.any(got != view, axis=1), fitted)
     np.testing.assert_allclose(np.abs(np.sum(got * ref, axis=1)), 1.0, rtol=0, atol=1e-9)
+
+
+def test_nearest_equals_the_k_d_tree():
+    rng = np.random.default_rng(7)
+    for n, m in ((40, 3), (50, 60), (300, 400)):  # too few points for k; brute force; a tree
+        ref, query = rng.normal(0.0, 10.0, (m, 3)), rng.normal(0.0, 10.0, (n, 3))
+        for k in (1, 6):
+            want = cKDTree(ref).query(query, k=k)
+            got = nearest(ref, query, k)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])

@@ -430,6 +430,31 @@ def planar_normals(cloud, neighbours, rows, normals, planar_ratio, linear_ratio)
             normals[rows[i]] = vec[:, 0]
 
 
+@_jit
+def nearest(ref, query, k):
+    """The ``k`` nearest rows of ``ref`` (m, 3) to each row of ``query`` (n, 3) by brute
+    force: distances (n, k) ascending, as ``scipy.spatial.cKDTree`` sums them, and their
+    indices (n, k), the lower first among equal distances; m and inf where m < k."""
+    n, m = query.shape[0], ref.shape[0]
+    dist = np.full((n, k), np.inf)
+    idx = np.full((n, k), m, dtype=np.int64)
+    for i in range(n):
+        for r in range(m):
+            a = query[i, 0] - ref[r, 0]
+            b = query[i, 1] - ref[r, 1]
+            c = query[i, 2] - ref[r, 2]
+            s = a * a + b * b + c * c
+            if s < dist[i, k - 1]:  # insert it among the k nearest so far
+                t = k - 1
+                while t > 0 and dist[i, t - 1] > s:
+                    dist[i, t], idx[i, t] = dist[i, t - 1], idx[i, t - 1]
+                    t -= 1
+                dist[i, t], idx[i, t] = s, r
+        for t in range(k):
+            dist[i, t] = math.sqrt(dist[i, t])
+    return dist, idx
+
+
 def _warm_up() -> None:
     """Compile (or load from the cache) every kernel for the argument types the perception
     passes, now: segmentation imports this module at the first ping, registration's fits
@@ -447,6 +472,7 @@ def _warm_up() -> None:
     moving_plane(p, tau, 0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
     residual_scale(np.ones(4), 0.05, 1.4826, 1.645)
     H = np.array([[0.0, 1.0, 0.0]])
+    nearest(p, p, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
     ransac_inliers(p, tau, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)

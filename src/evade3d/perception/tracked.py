@@ -35,13 +35,12 @@ import copy
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from evade3d.config import ControllerConfig, SonarConfig
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
 from evade3d.perception.segmentation import BeamGrid, euclidean_clusters
-from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig
+from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest
 from evade3d.sonar import Sonar
 
 WIDEN_SIGMAS = 2.0
@@ -73,7 +72,7 @@ def _normals_at(cloud: Cloud, points: FloatArray) -> FloatArray:
         return view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
     if np.all(cloud.normals == cloud.normals[0]):  # one plane: every nearest has its normal
         return np.repeat(cloud.normals[:1], len(points), axis=0)
-    return cloud.normals[cKDTree(cloud.points).query(points)[1]]
+    return cloud.normals[nearest(cloud.points, points)[1]]
 
 
 def _first_per_voxel(points: FloatArray, voxel: float) -> np.ndarray:

@@ -97,11 +97,26 @@ MAX_TRACK_POINTS = 256  # points of one ping a track stores, at most (module doc
 MAX_TRACK_CLOUDS = 24  # clouds a track stores, at most
 GATE_SIGMAS = 3.0
 MIN_OVERLAP = 6  # points in the part both pings could see, at least, to compare there
+BRUTE_FORCE_PAIRS = 65_536  # query × reference points up to which ``nearest`` is brute force
 _NO_MATCH = 1e9
 
 FieldOfView = Callable[[FloatArray, float, float, FloatArray], np.ndarray]
 """(position (3,), yaw, pitch, points (n, 3)) -> (n,) bool: which points the sonar
 could see from that pose, ignoring occlusion (``Sonar.in_field_of_view``)."""
+
+
+def nearest(ref: FloatArray, query: FloatArray, k: int = 1) -> tuple[FloatArray, np.ndarray]:
+    """``cKDTree(ref).query(query, k)``: the distances and indices, (n,) for k = 1, else
+    (n, k), of the k points of ``ref`` (m, 3) nearest to each of ``query`` (n, 3). Up to
+    n·m = ``BRUTE_FORCE_PAIRS`` by brute force in numba (``_kernels.nearest``: the same
+    distances and, but for equally near points, indices; measured: 6 against 60 us at
+    50 × 50 points, 104 against 170 us at 256 × 256, no tree to build)."""
+    if len(ref) * len(query) > BRUTE_FORCE_PAIRS:
+        return cKDTree(ref).query(query, k=k)
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    d, j = _kernels.nearest(np.ascontiguousarray(ref), np.ascontiguousarray(query), k)
+    return (d[:, 0], j[:, 0]) if k == 1 else (d, j)
 
 
 def local_normals(
@@ -123,7 +138,7 @@ def local_normals(
     k = NORMAL_NEIGHBOURS
     if len(cluster) < k or not len(points):
         return view
-    d, j = cKDTree(cluster).query(points, k=k)
+    d, j = nearest(cluster, points, k)
     full = d[:, -1] <= radius
     if not full.any():
         return view
@@ -336,7 +351,6 @@ class Tracker:
             np.array([median(ranges[idx]) for idx in clusters]), self.config.ray_spacing
         )
         seen = [points[thin(idx)] for idx in clusters]
-        trees = [cKDTree(q) for q in seen]
         every = np.vstack(seen)  # every cluster's points: one query per track
         ends = np.cumsum([len(q) for q in seen])
         moved = [tr.now(tr.clouds[-1], time) for tr in self.tracks]
@@ -345,7 +359,7 @@ class Tracker:
         in_now, in_then = self._overlaps(ping, moved, every)
         for c, tr in enumerate(self.tracks):
             normals = tr.clouds[-1].surface_normals()
-            ahead_all, near_all = cKDTree(moved[c]).query(every)  # cluster -> track
+            ahead_all, near_all = nearest(moved[c], every)  # cluster -> track
             now_enough = in_now[c] is not None and in_now[c].sum() >= MIN_OVERLAP
             for r, q in enumerate(seen):
                 rows = slice(ends[r] - len(q), ends[r])
@@ -353,7 +367,7 @@ class Tracker:
                 same[r, c] = median(ahead)
                 contact = np.inf
                 if reach[r] <= OBLIQUE_MAX:  # a resolved cluster: containment is identity
-                    back, _ = trees[r].query(moved[c])  # track -> cluster
+                    back, _ = nearest(q, moved[c])  # track -> cluster
                     same[r, c] = min(same[r, c], median(back))
                     if now_enough:
                         same[r, c] = min(same[r, c], median(back[in_now[c]]))
@@ -449,7 +463,7 @@ class Tracker:
         sensors = np.repeat([cloud.sensor for cloud in history], sizes, axis=0)
         ranges = np.linalg.norm(points - sensors, axis=1)
         radius = np.maximum(cluster_distance(ranges, self.config.ray_spacing), OBLIQUE_MAX)
-        d, j = cKDTree(newest.points).query(points + fit.velocity * ages[:, None])  # moved on
+        d, j = nearest(newest.points, points + fit.velocity * ages[:, None])  # moved on
         near = d <= radius
         normals = np.vstack([cloud.surface_normals() for cloud in history])
         normals[near] = fit.normals[j[near]]
