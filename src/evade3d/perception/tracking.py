@@ -490,16 +490,9 @@ class Tracker:
         ranges: FloatArray,
     ) -> VelocityFit | None:
         cfg = self.config
-        reach = float(cluster_distance(np.median(ranges), cfg.ray_spacing))
         v = tr.kf.v
-        if cfg.registration == "point-to-point":
-            if len(history) < cfg.lag_steps:
-                return None
-            lagged = history[-cfg.lag_steps]
-            age = time - lagged.time
-            return point_to_point(pts, tr.now(lagged, time), age, v, reach, cfg.noise)
         if cfg.registration == "surface":
-            fit = fit_surface(
+            return fit_surface(
                 [c.points for c in history] + [pts],
                 [c.time for c in history] + [time],
                 v,
@@ -507,7 +500,13 @@ class Tracker:
                 cfg.max_speed,
                 first=tr.last_fit.model if tr.last_fit is not None else None,
             )
-            return fit
+        reach = float(cluster_distance(median(ranges), cfg.ray_spacing))  # of a match
+        if cfg.registration == "point-to-point":
+            if len(history) < cfg.lag_steps:
+                return None
+            lagged = history[-cfg.lag_steps]
+            age = time - lagged.time
+            return point_to_point(pts, tr.now(lagged, time), age, v, reach, cfg.noise)
         if not history:
             return None
         target = np.vstack([tr.now(c, time) for c in history])
