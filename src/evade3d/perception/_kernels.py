@@ -6,7 +6,8 @@ beams (the β rule and the gap), pair by pair; ``components`` labels the connect
 components of an edge list by union–find, numbered by first appearance (what
 ``scipy.sparse.csgraph.connected_components`` and a renumbering give). ``plane_scatter``
 and ``huber_weights`` are the sums of one IRLS step of ``registration._moving_plane``,
-``ball_system`` the residuals and normal equations of ``registration._moving_ball``.
+``ball_system`` the residuals and normal equations of ``registration._moving_ball``,
+``ball_gauss_newton`` its Gauss–Newton loop.
 ``ransac_inliers`` scores the four-point hypotheses of ``registration._ransac_plane``,
 ``moving_plane`` is the whole of ``registration._moving_plane`` (its IRLS, Hessian and
 residual scale, ``residual_scale``), ``velocity_update`` that of ``kalman.VelocityKF``,
@@ -455,6 +456,29 @@ def nearest(ref, query, k):
     return dist, idx
 
 
+@_jit
+def _condition(H):
+    """``registration._condition``: |λ|max / |λ|min of a symmetric matrix, inf if singular."""
+    mu = np.abs(np.linalg.eigvalsh(H))
+    return mu.max() / mu.min() if mu.min() > 0.0 else np.inf
+
+
+@_jit
+def ball_gauss_newton(q, tau, x, noise, iterations, huber_k, mad_to_sigma, max_condition):
+    """``registration._gauss_newton`` on ``ball_system`` from x: (ok, x, e, H) at its end,
+    not ok if a Hessian's condition number exceeds ``max_condition``."""
+    for _ in range(iterations):
+        e, H, g = ball_system(q, tau, x, noise, huber_k, mad_to_sigma)
+        if _condition(H) > max_condition:
+            return False, x, e, H
+        step = np.linalg.solve(H, g)
+        x = x - step
+        if math.sqrt(np.sum(step * step)) < 1e-6:
+            break
+    e, H, g = ball_system(q, tau, x, noise, huber_k, mad_to_sigma)
+    return _condition(H) <= max_condition, x, e, H
+
+
 def _warm_up() -> None:
     """Compile (or load from the cache) every kernel for the argument types the perception
     passes, now: segmentation imports this module at the first ping, registration's fits
@@ -469,6 +493,9 @@ def _warm_up() -> None:
     huber_weights(np.ones(4), 0.05, 1.345, 1.4826, w)
     ball_system(p, tau, np.zeros(7), 0.05, 1.345, 1.4826)
     ball_system(np.ascontiguousarray(p[:, :2]), tau, np.zeros(5), 0.05, 1.345, 1.4826)
+    for k in (3, 2):
+        q = np.ascontiguousarray(p[:, :k]) + 1.0
+        ball_gauss_newton(q, tau, np.ones(2 * k + 1), 0.05, 10, 1.345, 1.4826, 1e10)
     moving_plane(p, tau, 0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
     residual_scale(np.ones(4), 0.05, 1.4826, 1.645)
     H = np.array([[0.0, 1.0, 0.0]])

@@ -521,8 +521,9 @@ def _moving_ball(
 ) -> tuple[FloatArray, FloatArray, float] | None:
     """‖q − c − v·τ‖ = R in k = len(c0) dimensions (2: a vertical cylinder's section, 3: a
     sphere), from centre c0 and velocity v0: x = (c, v, R), its covariance and scale;
-    None when the fit fails or R is not in (0, MAX_RADIUS]. ``compiled``: residuals and
-    normal equations in numba (``_kernels.ball_system``: equal to rounding), else numpy."""
+    None when the fit fails or R is not in (0, MAX_RADIUS]. ``compiled``: the Gauss–Newton
+    loop in numba (``_kernels.ball_gauss_newton``, its residuals and normal equations
+    ``ball_system``: equal to rounding), else numpy's."""
     k = len(c0)
     x = np.concatenate([c0, v0, [0.0]])
     x[-1] = float(np.median(np.linalg.norm(q - c0 - v0 * tau[:, None], axis=1)))
@@ -540,11 +541,12 @@ def _moving_ball(
         from evade3d.perception import _kernels  # numba: imported on first use only
 
         qc, tc = np.ascontiguousarray(q), np.ascontiguousarray(tau)
-
-        def system(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-            return _kernels.ball_system(qc, tc, x, noise, HUBER_K, MAD_TO_SIGMA)
-
-    sol = _gauss_newton(system, x, noise)
+        ok, x, e, H = _kernels.ball_gauss_newton(
+            qc, tc, x, noise, GN_ITERATIONS, HUBER_K, MAD_TO_SIGMA, MAX_CONDITION
+        )
+        sol = _solution(x, e, H, noise) if ok else None
+    else:
+        sol = _gauss_newton(system, x, noise)
     if sol is None or not 0.0 < sol[0][-1] <= MAX_RADIUS:
         return None
     return sol
@@ -614,6 +616,11 @@ def _gauss_newton(system, x: FloatArray, noise: float):
     e, H, _ = system(x)
     if _condition(H) > MAX_CONDITION:
         return None
+    return _solution(x, e, H, noise)
+
+
+def _solution(x: FloatArray, e: FloatArray, H: FloatArray, noise: float):
+    """(x, covariance σ²·H⁻¹, σ) of a Gauss–Newton fit ending at x, residuals e."""
     scale = _scale(np.abs(e), noise)
     return x, scale**2 * np.linalg.inv(H), scale
 
