@@ -203,3 +203,17 @@ def test_beam_cells_must_match_the_points():
     pts = np.array([[10.0, 0.0, 0.0], [10.0, 0.5, 0.0], [10.0, 1.0, 0.0]])
     with pytest.raises(ValueError, match="2 beam cells for 3 points"):
         euclidean_clusters(pts, SENSOR, COARSE, BeamGrid(4, 4, np.array([0, 1])))
+
+
+def test_close_pairs_are_the_k_d_tree_pairs_either_side_of_the_brute_force_bound():
+    from scipy.spatial import cKDTree
+
+    from evade3d.perception.segmentation import BRUTE_FORCE_POINTS, _close_pairs
+
+    rng = np.random.default_rng(8)
+    for n in (2, 60, BRUTE_FORCE_POINTS + 40):
+        pts = rng.normal(0.0, 20.0, (n, 3))
+        i, j = _close_pairs(pts, 9.0)
+        want = {tuple(p) for p in cKDTree(pts).query_pairs(9.0, output_type="ndarray").tolist()}
+        assert set(zip(i.tolist(), j.tolist(), strict=True)) == want and len(i) == len(want)
+        assert n < 60 or len(want) > 10  # pairs were there to find

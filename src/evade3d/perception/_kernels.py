@@ -1,17 +1,25 @@
-"""Compiled kernels of ``segmentation`` and ``registration`` (numba; imported, and all
-compiled or loaded from the cache, on first use).
+"""Compiled kernels of ``segmentation``, ``tracking``, ``registration`` and ``kalman``
+(numba; imported, and all compiled or loaded from the cache, on first use).
 
-``same_surface`` is ``segmentation.oblique_pairs``' test of one pair of neighbouring
-beams (the β rule and the gap), pair by pair; ``components`` labels the connected
-components of an edge list by union–find, numbered by first appearance (what
-``scipy.sparse.csgraph.connected_components`` and a renumbering give). ``plane_scatter``
-and ``huber_weights`` are the sums of one IRLS step of ``registration._moving_plane``,
-``ball_system`` the residuals and normal equations of ``registration._moving_ball``,
-``ball_gauss_newton`` its Gauss–Newton loop.
-``ransac_inliers`` scores the four-point hypotheses of ``registration._ransac_plane``,
-``moving_plane`` is the whole of ``registration._moving_plane`` (its IRLS, Hessian and
-residual scale, ``residual_scale``), ``velocity_update`` that of ``kalman.VelocityKF``,
-``planar_normals`` the eigen-decompositions of ``tracking.local_normals`` (``eigh3``).
+Segmentation: ``same_surface`` is ``segmentation.oblique_pairs``' test of one pair of
+neighbouring beams (the β rule and the gap), pair by pair; ``grid_pairs`` walks the beam
+grid of ``segmentation.grid_neighbours``; ``close_pairs`` is ``cKDTree.query_pairs`` by
+brute force for a small ping; ``components`` labels the connected components of an edge
+list by union–find, numbered by first appearance (what
+``scipy.sparse.csgraph.connected_components`` and a renumbering give).
+
+Tracking: ``nearest`` is a brute-force k-nearest-neighbour query; ``planar_normals`` the
+neighbourhood scatters of ``tracking.local_normals`` and their eigen-decompositions
+(``eigh3``, Jacobi rotations).
+
+Registration: ``plane_scatter`` and ``huber_weights`` are the sums of one IRLS step of a
+moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
+``registration._moving_plane`` (with ``residual_scale``); ``ransac_inliers`` scores the
+four-point hypotheses of ``registration._ransac_plane`` (``repeated_rows`` finds the
+samples to draw again); ``ball_system`` the residuals and normal equations of
+``registration._moving_ball``, ``ball_gauss_newton`` its Gauss–Newton loop.
+
+Velocity filter: ``velocity_update`` is ``kalman.VelocityKF.update``'s arithmetic.
 """
 
 from __future__ import annotations
@@ -50,6 +58,53 @@ def same_surface(u, points, ranges, i, j, bound, beta_min, max_gap, keep):
         far, near = max(ranges[a], ranges[b]), min(ranges[a], ranges[b])
         y, x = near * sin_psi, far - near * cos_psi
         keep[k] = y * cos_min - x * sin_min >= 0.0 and (y > 0.0 or x < 0.0)  # atan2(0, 0) = 0
+
+
+@_jit
+def grid_pairs(at, first, grid, steps):
+    """``segmentation.grid_neighbours``' walk: for each step s of ``steps`` and each beam
+    ``first[p]`` at padded cell ``at[p]``, the point in the cell s on, else 2s on (after
+    a missed beam), if any; (i, j) in that order (steps outer)."""
+    n = at.shape[0]
+    i = np.empty(n * steps.shape[0], dtype=np.int64)
+    j = np.empty(n * steps.shape[0], dtype=np.int64)
+    k = 0
+    for step in steps:
+        for p in range(n):
+            other = grid[at[p] + step]
+            if other < 0:
+                other = grid[at[p] + 2 * step]
+            if other >= 0:
+                i[k], j[k] = first[p], other
+                k += 1
+    return i[:k], j[:k]
+
+
+@_jit
+def close_pairs(points, radius):
+    """(i, j), i < j in lexicographic order: the pairs of ``points`` (n, 3) within
+    ``radius`` (``cKDTree.query_pairs``, its squared distances against radius²)."""
+    n = points.shape[0]
+    r2 = radius * radius
+    count = 0
+    for a in range(n):
+        for b in range(a + 1, n):
+            d0 = points[a, 0] - points[b, 0]
+            d1 = points[a, 1] - points[b, 1]
+            d2 = points[a, 2] - points[b, 2]
+            count += d0 * d0 + d1 * d1 + d2 * d2 <= r2
+    i = np.empty(count, dtype=np.int64)
+    j = np.empty(count, dtype=np.int64)
+    k = 0
+    for a in range(n):
+        for b in range(a + 1, n):
+            d0 = points[a, 0] - points[b, 0]
+            d1 = points[a, 1] - points[b, 1]
+            d2 = points[a, 2] - points[b, 2]
+            if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                i[k], j[k] = a, b
+                k += 1
+    return i, j
 
 
 @_jit
@@ -488,6 +543,8 @@ def _warm_up() -> None:
     tau, w, i = np.array([-1.0, -1.0, 0.0, 0.0]), np.ones(4), np.arange(3, dtype=np.int64)
     same_surface(p, p, np.ones(4), i, i + 1, 0.5, 0.1, 5.0, np.empty(3, dtype=np.bool_))
     components(4, i, i + 1)
+    grid_pairs(i, i, np.full(16, -1, dtype=np.int64), np.array([1, 4], dtype=np.int64))
+    close_pairs(p, 1.5)
     plane_scatter(p, tau, w, np.empty((4, 3)))
     plane_irls(p, tau, 0.05, 10, 1e-4, 1.345, 1.4826)
     huber_weights(np.ones(4), 0.05, 1.345, 1.4826, w)

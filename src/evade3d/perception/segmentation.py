@@ -81,6 +81,7 @@ NEIGHBOUR_SPACINGS = 2.5  # beams this many spacings apart are neighbours (modul
 OBLIQUE_BETA = np.deg2rad(10.0)  # rad: surfaces up to 80° off normal incidence
 OBLIQUE_MAX = 5.0  # m: the oblique rule joins no points farther apart
 OBLIQUE_NEIGHBOURS = 8  # nearest directions searched per point
+BRUTE_FORCE_POINTS = 256  # points up to which the pairs within d are found by brute force
 
 
 def voxel_representatives(
@@ -158,14 +159,23 @@ def euclidean_clusters(
     oi, oj = oblique_pairs(points, sensor, ranges, ray_spacing, beams)
     if n > EXACT_MAX_POINTS:
         return _dense_clusters(points, ranges, ray_spacing, oi, oj)
-    pairs = cKDTree(points).query_pairs(
-        float(cluster_distance(ranges.max(), ray_spacing)), output_type="ndarray"
-    )
-    i, j = pairs[:, 0], pairs[:, 1]
+    i, j = _close_pairs(points, float(cluster_distance(ranges.max(), ray_spacing)))
     limit = cluster_distance((ranges[i] + ranges[j]) / 2.0, ray_spacing)
     keep = np.linalg.norm(points[i] - points[j], axis=1) <= limit
     i, j = np.concatenate([i[keep], oi]), np.concatenate([j[keep], oj])
     return _components(n, i, j)
+
+
+def _close_pairs(points: FloatArray, radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(i, j), i < j: the pairs of points within ``radius`` [m]; up to ``BRUTE_FORCE_POINTS``
+    points by brute force in numba (``_kernels.close_pairs``, no tree to build), in
+    another order than the k-D tree's (the components do not depend on it)."""
+    if len(points) > BRUTE_FORCE_POINTS:
+        pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+        return pairs[:, 0], pairs[:, 1]
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    return _kernels.close_pairs(np.ascontiguousarray(points), radius)
 
 
 def oblique_pairs(
@@ -250,15 +260,10 @@ def grid_neighbours(beams: BeamGrid) -> tuple[NDArray[np.int64], NDArray[np.int6
         first = np.unique(at, return_index=True)[1]
     grid[at[first]] = first
     at = at[first]
-    ii, jj = [], []
-    for step in (1, width - 1, width, width + 1):  # right, and the three below
-        j = grid[at + step]
-        missed = j < 0
-        j[missed] = grid[at[missed] + 2 * step]
-        found = j >= 0
-        ii.append(first[found])
-        jj.append(j[found])
-    i, j = np.concatenate(ii), np.concatenate(jj)
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    steps = np.array([1, width - 1, width, width + 1])  # right, and the three below
+    i, j = _kernels.grid_pairs(at, first, grid, steps)
     return np.minimum(i, j), np.maximum(i, j)
 
 
