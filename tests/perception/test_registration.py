@@ -3,6 +3,7 @@
 import numpy as np
 
 from evade3d.perception.registration import (
+    RANSAC_SAMPLES,
     _four_point_samples,
     _moving_ball,
     _moving_plane,
@@ -105,8 +106,10 @@ def test_ransac_plane_needs_a_rank_four_sample():
 
 
 def test_four_point_samples_are_distinct_and_drawn_alike():
+    from evade3d.perception import _kernels
+
     for m in (6, 9, 300):  # few points: most first draws repeat one
-        ref = _four_point_samples(m, np.random.default_rng(m), compiled=False)
-        got = _four_point_samples(m, np.random.default_rng(m), compiled=True)
+        ref = _four_point_samples(m, np.random.default_rng(m))
+        got = _kernels.four_point_samples(m, np.random.default_rng(m), RANSAC_SAMPLES)
         np.testing.assert_array_equal(got, ref)
         assert all(len(set(row)) == 4 for row in got.tolist()) and got.max() < m

@@ -15,9 +15,10 @@ neighbourhood scatters of ``tracking.local_normals`` and their eigen-decompositi
 Registration: ``plane_scatter`` and ``huber_weights`` are the sums of one IRLS step of a
 moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
 ``registration._moving_plane`` (with ``residual_scale``); ``ransac_inliers`` scores the
-four-point hypotheses of ``registration._ransac_plane`` (``repeated_rows`` finds the
-samples to draw again); ``ball_system`` the residuals and normal equations of
-``registration._moving_ball``, ``ball_gauss_newton`` its Gauss–Newton loop.
+four-point hypotheses of ``registration._ransac_plane``, ``ransac_plane`` draws them
+too (``four_point_samples``, ``repeated_rows``); ``ball_system`` the residuals and
+normal equations of ``registration._moving_ball``, ``ball_gauss_newton`` its
+Gauss–Newton loop.
 
 Velocity filter: ``velocity_update`` is ``kalman.VelocityKF.update``'s arithmetic.
 """
@@ -359,6 +360,28 @@ def repeated_rows(picks):
 
 
 @_jit
+def four_point_samples(m, rng, samples):
+    """``registration._four_point_samples``: the same draws from the numpy Generator
+    ``rng`` (numba's ``integers`` is numpy's stream)."""
+    picks = rng.integers(0, m, (samples, 4))
+    again = repeated_rows(picks)
+    while again.shape[0]:
+        redraw = rng.integers(0, m, (again.shape[0], 4))
+        for r in range(again.shape[0]):
+            picks[again[r]] = redraw[r]
+        again = repeated_rows(picks)
+    return picks
+
+
+@_jit
+def ransac_plane(p, tau, rng, samples, bound):
+    """``registration._ransac_plane``'s draws and scoring: indices of the points within
+    ``bound`` of the best of ``samples`` four-point moving planes (``ransac_inliers``)."""
+    picks = four_point_samples(p.shape[0], rng, samples)
+    return np.flatnonzero(ransac_inliers(p, tau, picks, bound))
+
+
+@_jit
 def ransac_inliers(p, tau, picks, bound):
     """(m,) bool: the points of ``p`` (m, 3), ``tau`` (m,) within ``bound`` of the moving
     plane through the points ``picks`` (S, 4) that has the most such points (the first of
@@ -560,7 +583,7 @@ def _warm_up() -> None:
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
     ransac_inliers(p, tau, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
-    repeated_rows(np.array([[0, 1, 2, 3]], dtype=np.int64))
+    ransac_plane(p, tau, np.random.default_rng(0), 2, 0.1)
 
 
 _warm_up()

@@ -413,18 +413,18 @@ def _ransac_plane(
 ) -> np.ndarray | None:
     """Indices of the largest set of points within ``bound`` of one moving plane, from
     ``RANSAC_SAMPLES`` four-point hypotheses (the null vector of [p, −τ, −1]).
-    ``compiled``: the hypotheses scored in numba (``_kernels.ransac_inliers``: null
-    vectors from minors, not an SVD; the same sets but at the bound's rounding), else
-    in numpy."""
+    ``compiled``: drawn and scored in numba (``_kernels.ransac_plane``: the same draws;
+    null vectors from minors, not an SVD: the same sets but at the bound's rounding),
+    else in numpy."""
     m = len(p)
     if m < MIN_PLANE_POINTS:
         return None
-    picks = _four_point_samples(m, rng, compiled)
     if compiled:
         from evade3d.perception import _kernels  # numba: imported on first use only
 
-        idx = np.flatnonzero(_kernels.ransac_inliers(p, tau, picks, bound))
+        idx = _kernels.ransac_plane(p, tau, rng, RANSAC_SAMPLES, bound)
         return idx if len(idx) >= MIN_PLANE_POINTS else None
+    picks = _four_point_samples(m, rng)
     A = np.column_stack([p, -tau, -np.ones(m)])  # (m, 5): A·(n, u, d) = 0 on the plane
     _, sv, vt = np.linalg.svd(A[picks])  # (S, 4, 5)
     x = vt[:, -1, :]  # (S, 5)
@@ -439,19 +439,13 @@ def _ransac_plane(
     return idx if len(idx) >= MIN_PLANE_POINTS else None
 
 
-def _four_point_samples(m: int, rng: np.random.Generator, compiled: bool = True) -> np.ndarray:
+def _four_point_samples(m: int, rng: np.random.Generator) -> np.ndarray:
     """(``RANSAC_SAMPLES``, 4) indices of four distinct points of m each: a sample with a
-    repeated point is drawn again (uniform over 4-point subsets). ``compiled``: the
-    repeats found in numba (``_kernels.repeated_rows``), else by sorting; the same draws."""
+    repeated point is drawn again (uniform over 4-point subsets)."""
     picks = rng.integers(0, m, (RANSAC_SAMPLES, 4))
     while True:
-        if compiled:
-            from evade3d.perception import _kernels  # numba: imported on first use only
-
-            again = _kernels.repeated_rows(picks)
-        else:
-            s = np.sort(picks, axis=1)
-            again = np.flatnonzero((s[:, 1:] == s[:, :-1]).any(axis=1))
+        s = np.sort(picks, axis=1)
+        again = np.flatnonzero((s[:, 1:] == s[:, :-1]).any(axis=1))
         if not len(again):
             return picks
         picks[again] = rng.integers(0, m, (len(again), 4))
