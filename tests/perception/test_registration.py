@@ -8,6 +8,7 @@ from evade3d.perception.registration import (
     _moving_ball,
     _moving_plane,
     _plane_irls,
+    _planes,
     _ransac_plane,
 )
 
@@ -113,3 +114,23 @@ def test_four_point_samples_are_distinct_and_drawn_alike():
         got = _kernels.four_point_samples(m, np.random.default_rng(m), RANSAC_SAMPLES)
         np.testing.assert_array_equal(got, ref)
         assert all(len(set(row)) == 4 for row in got.tolist()) and got.max() < m
+
+
+def test_planes_compiled_equals_numpy():
+    # two faces of a box moving at (1.5, -0.5, 0) (a corner: no single plane fits)
+    rng = np.random.default_rng(9)
+    v = np.array([1.5, -0.5, 0.0])
+    tau = np.repeat(np.arange(-4.0, 1.0), 40)
+    s, z = rng.uniform(0.0, 10.0, len(tau)), rng.uniform(-5.0, 5.0, len(tau))
+    face = rng.random(len(tau)) < 0.5
+    p = np.where(face[:, None], np.c_[s, np.zeros_like(s), z], np.c_[np.zeros_like(s), s, z])
+    p = p + v * tau[:, None] + rng.normal(0.0, 0.03, p.shape)
+    p -= p.mean(axis=0)
+    newest = p[tau == 0.0]
+    ref = _planes(p, tau, np.zeros(3), 0.05, newest, 6.0, compiled=False)
+    got = _planes(p, tau, np.zeros(3), 0.05, newest, 6.0, compiled=True)
+    assert ref is not None and got is not None and got.model == ref.model == "planes"
+    assert np.allclose(ref.velocity[:2], v[:2], atol=0.05)  # the horizontal is observed
+    np.testing.assert_allclose(got.velocity, ref.velocity, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.variances, ref.variances, rtol=1e-6)
+    np.testing.assert_array_equal(np.abs(got.normals @ ref.normals.T).max(axis=1) > 0.999, True)

@@ -16,9 +16,9 @@ Registration: ``plane_scatter`` and ``huber_weights`` are the sums of one IRLS s
 moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
 ``registration._moving_plane`` (with ``residual_scale``); ``ransac_inliers`` scores the
 four-point hypotheses of ``registration._ransac_plane``, ``ransac_plane`` draws them
-too (``four_point_samples``, ``repeated_rows``); ``ball_system`` the residuals and
-normal equations of ``registration._moving_ball``, ``ball_gauss_newton`` its
-Gauss–Newton loop.
+too (``four_point_samples``, ``repeated_rows``), ``moving_faces`` is the search of
+``registration._planes``; ``ball_system`` the residuals and normal equations of
+``registration._moving_ball``, ``ball_gauss_newton`` its Gauss–Newton loop.
 
 Velocity filter: ``velocity_update`` is ``kalman.VelocityKF.update``'s arithmetic.
 """
@@ -535,6 +535,51 @@ def nearest(ref, query, k):
 
 
 @_jit
+def _within_plane(p, tau, n, u, d, bound):
+    """(m,) bool: |n·p − u·τ − d| ≤ ``bound`` (``registration._MovingPlane.distance``)."""
+    near = np.empty(p.shape[0], dtype=np.bool_)
+    for r in range(p.shape[0]):
+        e = p[r, 0] * n[0] + p[r, 1] * n[1] + p[r, 2] * n[2] - u * tau[r] - d
+        near[r] = abs(e) <= bound
+    return near
+
+
+@_jit
+def moving_faces(p, tau, rng, bound, faces, samples, plane_args):
+    """``registration._planes``' search: up to ``faces`` moving planes one after the
+    other, each from RANSAC (``ransac_plane``) on the points left, fitted (``moving_plane``
+    with ``plane_args``) and refitted on the points within ``bound`` of it; (count, and
+    per face n (faces, 3), u, d, scale, var_u, pings)."""
+    noise, speed, min_pings, limits, iterations, tolerance, huber_k, mad_to_sigma = plane_args
+    min_points = limits[0]
+    normal, offset = np.zeros((faces, 3)), np.zeros((faces, 4))  # offset: u, d, scale, var_u
+    pings = np.zeros(faces, dtype=np.int64)
+    left = np.arange(p.shape[0])
+    k = 0
+    while k < faces and left.shape[0] >= min_points:
+        p_left, tau_left = p[left], tau[left]
+        idx = ransac_plane(p_left, tau_left, rng, samples, bound)
+        if idx.shape[0] < min_points:
+            break
+        fit = moving_plane(p_left[idx], tau_left[idx], *plane_args)
+        if not fit[0]:
+            break
+        near = _within_plane(p_left, tau_left, fit[1], fit[2], fit[3], bound)
+        refined = np.flatnonzero(near)
+        if refined.shape[0] != idx.shape[0] or np.any(refined != idx):  # else the same fit
+            again = moving_plane(p_left[near], tau_left[near], *plane_args)
+            if again[0]:
+                fit = again
+            near = _within_plane(p_left, tau_left, fit[1], fit[2], fit[3], bound)
+        normal[k] = fit[1]
+        offset[k, 0], offset[k, 1], offset[k, 2], offset[k, 3] = fit[2], fit[3], fit[4], fit[5]
+        pings[k] = fit[6]
+        k += 1
+        left = left[~near]
+    return k, normal, offset, pings
+
+
+@_jit
 def _condition(H):
     """``registration._condition``: |λ|max / |λ|min of a symmetric matrix, inf if singular."""
     mu = np.abs(np.linalg.eigvalsh(H))
@@ -584,6 +629,8 @@ def _warm_up() -> None:
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
     ransac_inliers(p, tau, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
     ransac_plane(p, tau, np.random.default_rng(0), 2, 0.1)
+    plane_args = (0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
+    moving_faces(p, tau, np.random.default_rng(0), 0.2, 3, 2, plane_args)
 
 
 _warm_up()

@@ -323,11 +323,7 @@ def _moving_plane(
             noise,
             speed,
             min_pings,
-            (MIN_PLANE_POINTS, MIN_CLOUDS, PLANAR_RATIO, MAX_CONDITION, P90_TO_SIGMA),
-            GN_ITERATIONS,
-            WEIGHT_TOLERANCE,
-            HUBER_K,
-            MAD_TO_SIGMA,
+            *_plane_limits(),
         )
         return _MovingPlane(n, u, d, scale, var_u, pings) if ok else None
     times, counts = np.unique(tau, return_counts=True)
@@ -347,6 +343,12 @@ def _moving_plane(
     cov = scale**2 * np.linalg.inv(H)
     var_u = float(cov[2, 2] + (cov[0, 0] + cov[1, 1]) * speed**2)
     return _MovingPlane(n, float(a @ n), float(b @ n), scale, var_u, len(times))
+
+
+def _plane_limits() -> tuple:
+    """The fixed arguments of ``_kernels.moving_plane`` after (noise, speed, min_pings)."""
+    limits = (MIN_PLANE_POINTS, MIN_CLOUDS, PLANAR_RATIO, MAX_CONDITION, P90_TO_SIGMA)
+    return limits, GN_ITERATIONS, WEIGHT_TOLERANCE, HUBER_K, MAD_TO_SIGMA
 
 
 def _plane_irls(p: FloatArray, tau: FloatArray, noise: float, compiled: bool = True):
@@ -451,6 +453,49 @@ def _four_point_samples(m: int, rng: np.random.Generator) -> np.ndarray:
         picks[again] = rng.integers(0, m, (len(again), 4))
 
 
+def _moving_faces(
+    p: FloatArray, tau: FloatArray, noise: float, speed: float, bound: float, rng
+) -> list[_MovingPlane]:
+    """Up to ``MAX_PLANES`` moving planes, one after the other: RANSAC on the points left,
+    the plane fitted to its inliers and again to the points within ``bound`` of it."""
+    left = np.arange(len(p))
+    planes: list[_MovingPlane] = []
+    while len(planes) < MAX_PLANES and len(left) >= MIN_PLANE_POINTS:
+        p_left, tau_left = p[left], tau[left]
+        idx = _ransac_plane(p_left, tau_left, bound, rng, compiled=False)
+        if idx is None:
+            break
+        pl = _moving_plane(p_left[idx], tau_left[idx], noise, speed, FACE_PINGS, False)
+        if pl is None:
+            break
+        near = pl.distance(p_left, tau_left) <= bound  # refit on the refined inliers
+        if not np.array_equal(np.flatnonzero(near), idx):  # else the same fit again
+            refit = _moving_plane(p_left[near], tau_left[near], noise, speed, FACE_PINGS, False)
+            pl = refit or pl
+            near = pl.distance(p_left, tau_left) <= bound
+        planes.append(pl)
+        left = left[~near]
+    return planes
+
+
+def _compiled_faces(
+    p: FloatArray, tau: FloatArray, noise: float, speed: float, bound: float, rng
+) -> list[_MovingPlane]:
+    """``_moving_faces`` in numba (``_kernels.moving_faces``)."""
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    count, normal, offset, pings = _kernels.moving_faces(
+        np.ascontiguousarray(p),
+        np.ascontiguousarray(tau),
+        rng,
+        bound,
+        MAX_PLANES,
+        RANSAC_SAMPLES,
+        (noise, speed, FACE_PINGS, *_plane_limits()),
+    )
+    return [_MovingPlane(normal[i], *offset[i].tolist(), int(pings[i])) for i in range(count)]
+
+
 def _planes(
     p: FloatArray,
     tau: FloatArray,
@@ -458,26 +503,18 @@ def _planes(
     noise: float,
     newest: FloatArray,
     speed: float = 0.0,
+    compiled: bool = True,
 ) -> VelocityFit | None:
-    """Up to ``MAX_PLANES`` moving planes (module docstring), their constraints stacked."""
+    """Up to ``MAX_PLANES`` moving planes (module docstring), their constraints stacked.
+    ``compiled``: the search for them in one numba call (``_kernels.moving_faces``: the
+    steps of ``_moving_faces``, compiled), else those steps."""
     bound = FIT_SIGMAS * noise + FIT_SLACK
     rng = np.random.default_rng(0)  # fixed: the same clouds give the same fit
-    left = np.arange(len(p))
-    planes: list[_MovingPlane] = []
-    while len(planes) < MAX_PLANES and len(left) >= MIN_PLANE_POINTS:
-        p_left, tau_left = p[left], tau[left]
-        idx = _ransac_plane(p_left, tau_left, bound, rng)
-        if idx is None:
-            break
-        pl = _moving_plane(p_left[idx], tau_left[idx], noise, speed, FACE_PINGS)
-        if pl is None:
-            break
-        near = pl.distance(p_left, tau_left) <= bound  # refit on the refined inliers
-        if not np.array_equal(np.flatnonzero(near), idx):  # else the same fit again
-            pl = _moving_plane(p_left[near], tau_left[near], noise, speed, FACE_PINGS) or pl
-            near = pl.distance(p_left, tau_left) <= bound
-        planes.append(pl)
-        left = left[~near]
+    planes = (
+        _compiled_faces(p, tau, noise, speed, bound, rng)
+        if compiled
+        else _moving_faces(p, tau, noise, speed, bound, rng)
+    )
     if len(planes) < 2 or max(pl.pings for pl in planes) < MIN_CLOUDS:
         return None  # one plane is ``_plane``'s, already tried; one face spans MIN_CLOUDS
     if len(p) < POINTS_PER_PARAMETER * PARAMETERS["plane"] * len(planes):
