@@ -75,10 +75,8 @@ def sonar_config(rays: int):
 
 
 def told_the_sonar(evader, rays: int):
-    """``evader`` with its perception told the sonar, as the simulator tells it."""
-    use_sonar = getattr(evader.perception, "use_sonar", None)
-    if use_sonar is not None:
-        use_sonar(sonar_config(rays))
+    """``evader`` told the sonar, as the simulator tells it."""
+    evader.use_sonar(sonar_config(rays))
     return evader
 
 

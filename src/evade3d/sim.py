@@ -13,7 +13,6 @@ from evade3d.config import ScenarioConfig
 from evade3d.control.controller import BRANCHES, Evader
 from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.geometry import FloatArray, segment_point_distance, yaw_pitch
-from evade3d.perception.tracked import SonarAware
 from evade3d.sonar import Ping, Sonar
 from evade3d.world import World
 
@@ -260,8 +259,7 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None, explain: bool = 
     sonar = Sonar(scenario.sonar)
     veh = scenario.vehicle
     evader = Evader(veh, scenario.controller, scenario.dt, scenario.goal.designated_depth)
-    if isinstance(evader.perception, SonarAware):
-        evader.perception.use_sonar(scenario.sonar)
+    evader.use_sonar(scenario.sonar)
     evader.explain = explain
     grids: dict[int, dict] = {}
     limits = VehicleLimits.from_config(veh)

@@ -133,3 +133,20 @@ def test_obstacle_velocity_reported_from_icp():
         _, rec = ev.step(float(k), Q, V, blob + [0.0, -1.0 * k, 0.0], GOAL)
     np.testing.assert_allclose(rec.obstacle_velocity, [0.0, -1.0, 0.0], atol=0.05)
     assert rec.motion_status == "estimated"
+
+
+def test_use_sonar_tells_the_perception_and_the_decision_the_field_of_view():
+    from evade3d.config import SonarConfig
+
+    narrow = SonarConfig(horizontal_fov_deg=50.0, vertical_fov_deg=40.0)
+    ev = Evader()
+    ev.use_sonar(narrow)
+    assert ev.perception.sonar.config == narrow  # the tracked perception models it
+    assert ev.field_of_view == pytest.approx((np.radians(50.0), np.radians(40.0)))
+    away = np.array([0.0, -1.2, 0.0])  # heading away from the goal, nothing seen
+    cmd, rec = ev.step(0.0, Q, away, np.empty((0, 3)), GOAL)
+    turned = np.arccos(cmd @ away / np.linalg.norm(cmd) / np.linalg.norm(away))
+    assert rec.branch == "goal" and turned == pytest.approx(np.radians(20.0))
+    paper = Evader(controller=PAPER)
+    paper.use_sonar(narrow)  # a perception that does not model the sonar: no error
+    assert paper.field_of_view == pytest.approx((np.radians(50.0), np.radians(40.0)))

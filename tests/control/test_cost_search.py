@@ -275,6 +275,20 @@ def test_with_nothing_seen_heading_away_from_the_goal_it_turns_back():
     assert d.details["chosen"]["safe"] and np.isfinite(d.details["chosen"]["cost"])
 
 
+def test_with_nothing_seen_it_turns_no_faster_than_a_narrow_sonar_can_look():
+    v = np.array([0.0, -1.2, 0.0])  # heading away from the goal
+    fov = np.radians(50.0)  # an Echoscope-like view, narrower than twice the turn limit
+    s = dataclasses.replace(situation(v, np.empty((0, 3)), np.zeros(3)), field_of_view=(fov, fov))
+    d = CostSearch()(s)
+    assert d.branch == "goal"
+    turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
+    assert turned == pytest.approx(fov / 2) and turned < LIM.max_turn_rate
+    wide = dataclasses.replace(s, field_of_view=(np.pi, np.pi))  # the paper's 180 deg
+    d = CostSearch()(wide)
+    turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
+    assert turned == pytest.approx(LIM.max_turn_rate * 1.0)
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="not met (a known trap, found in dense-sonar runs): slow and heading away from "

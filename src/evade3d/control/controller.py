@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from evade3d.baselines import BASELINES
-from evade3d.config import ControllerConfig, VehicleConfig
+from evade3d.config import ControllerConfig, SonarConfig, VehicleConfig
 from evade3d.control import paper
 from evade3d.control.compiled import CompiledChecker
 from evade3d.control.cost_search import CostSearch
@@ -125,6 +125,16 @@ class Evader:
         self.checker_type = CHECKERS[self.config.implementation]
         self._last_time: float | None = None
         self._last_heading: tuple[float, float] | None = None
+        self.field_of_view: tuple[float, float] | None = None  # rad, set by use_sonar
+
+    def use_sonar(self, sonar: SonarConfig) -> None:
+        """Model this sonar: a perception that models it is handed it (beam spacing, field
+        of view; it forgets its tracks), and the decision knows the field of view (with
+        nothing seen it turns toward the goal no faster than the sonar can look there)."""
+        self.field_of_view = (sonar.horizontal_fov, sonar.vertical_fov)
+        use = getattr(self.perception, "use_sonar", None)
+        if use is not None:
+            use(sonar)
 
     def warm_up(self) -> None:
         """Compile, or load from numba's cache, every kernel a step of this configuration
@@ -216,6 +226,7 @@ class Evader:
             safety_radius=self.vehicle.safety_radius,
             designated_depth=self.designated_depth,
             explain=self.explain,
+            field_of_view=self.field_of_view,
         )
         decision: Decision = self.decide(situation)  # Sections 5-6
         cmd = np.array(decision.command, dtype=float)

@@ -35,7 +35,10 @@ Cost terms (weights in :class:`CostWeights`):
   episodes had the same outcomes).
 
 With no point seen or remembered and the goal command clear of the surface, the goal
-command is taken (the paper's goal-seeking law, Eq. 22): slow and heading away from the
+command is taken (the paper's goal-seeking law, Eq. 22), turning at most half the
+sonar's narrower field of view when the controller knows it (``Evader.use_sonar``):
+nothing unseen is flown into (measured with the max-rate turn: dense-sonar runs turned
+69° into water the 50° view had not seen). Slow and heading away from the
 goal, one grid step of turn costs more than the progress it gains (~ the sine of the
 heading error times the speed), so the cost alone holds that course for good (measured:
 ``gap`` episodes drifting at min_speed, nothing in view, for 200 s).
@@ -202,7 +205,9 @@ class CostSearch:
         cands = build_candidates(
             s.psi, s.theta, speeds(s.window, grid), pitches, yaws, s.turn_limit
         )
-        goal_cmd, _ = goal_command(s.position, s.velocity, s.goal, s.window.high, s.turn_limit)
+        goal_cmd, _ = goal_command(
+            s.position, s.velocity, s.goal, s.window.high, self._goal_turn_limit(s)
+        )
         body = rot_yaw_pitch(s.psi, s.theta).T @ goal_cmd
         g_yaw = float(np.arctan2(body[1], body[0]))
         vel = np.vstack([goal_cmd, cands.velocities])
@@ -211,6 +216,14 @@ class CostSearch:
             np.concatenate([[g_yaw], cands.yaw_offset]),
             np.concatenate([[0.0], cands.pitch_offset]),
         )
+
+    @staticmethod
+    def _goal_turn_limit(s: Situation) -> float:
+        """The goal command's turn: α·dt; with nothing seen, at most half the narrower
+        field of view (the sonar looks where the vehicle is about to go)."""
+        if len(s.points) or s.field_of_view is None:
+            return s.turn_limit
+        return min(s.turn_limit, 0.5 * min(s.field_of_view))
 
     def __call__(self, s: Situation) -> Decision:
         vel, yaw_off, pitch_off = self.candidates(s)

@@ -40,6 +40,7 @@ class Situation:
     safety_radius: float  # m, r (before any widening for uncertain velocities)
     designated_depth: float | None = None  # m, Sec. 5.3
     explain: bool = False  # a method may return its whole candidate grid in details
+    field_of_view: tuple[float, float] | None = None  # rad (horizontal, vertical), if known
 
 
 @dataclass(frozen=True)

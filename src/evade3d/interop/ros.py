@@ -415,8 +415,7 @@ def replay(
     default the median cloud period. The state given to the controller at cloud k is the
     odometry nearest in time: position, and velocity from the twist (see the module
     docstring); points are mapped into the world frame, then to NED when ``frames.enu``.
-    sonar : handed to a perception that models the sonar (``use_sonar``), as the
-    simulator does.
+    sonar : handed to the controller (``Evader.use_sonar``), as the simulator does.
     """
     frames = frames or FrameOptions()
     if dt is None:
@@ -426,9 +425,8 @@ def replay(
     idx, offsets = nearest_odometry(log, frames.pose_tolerance)
     to_ned = ENU_TO_NED if frames.enu else np.eye(3)
     evader = Evader(vehicle, controller, dt, designated_depth)
-    use_sonar = getattr(evader.perception, "use_sonar", None)
-    if sonar is not None and use_sonar is not None:
-        use_sonar(sonar)
+    if sonar is not None:
+        evader.use_sonar(sonar)
     g = np.asarray(goal, dtype=float)
     n = log.cloud_stamps.shape[0]
     positions, velocities, commands = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
