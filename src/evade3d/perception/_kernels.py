@@ -82,27 +82,29 @@ def grid_pairs(at, first, grid, steps):
 
 
 @_jit
+def _within(points, a, b, r2):
+    """‖points[a] − points[b]‖² ≤ r2, summed as the k-D tree sums it."""
+    d0 = points[a, 0] - points[b, 0]
+    d1 = points[a, 1] - points[b, 1]
+    d2 = points[a, 2] - points[b, 2]
+    return d0 * d0 + d1 * d1 + d2 * d2 <= r2
+
+
+@_jit
 def close_pairs(points, radius):
     """(i, j), i < j in lexicographic order: the pairs of ``points`` (n, 3) within
     ``radius`` (``cKDTree.query_pairs``, its squared distances against radius²)."""
-    n = points.shape[0]
-    r2 = radius * radius
+    n, r2 = points.shape[0], radius * radius
     count = 0
     for a in range(n):
         for b in range(a + 1, n):
-            d0 = points[a, 0] - points[b, 0]
-            d1 = points[a, 1] - points[b, 1]
-            d2 = points[a, 2] - points[b, 2]
-            count += d0 * d0 + d1 * d1 + d2 * d2 <= r2
+            count += _within(points, a, b, r2)
     i = np.empty(count, dtype=np.int64)
     j = np.empty(count, dtype=np.int64)
     k = 0
     for a in range(n):
         for b in range(a + 1, n):
-            d0 = points[a, 0] - points[b, 0]
-            d1 = points[a, 1] - points[b, 1]
-            d2 = points[a, 2] - points[b, 2]
-            if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+            if _within(points, a, b, r2):
                 i[k], j[k] = a, b
                 k += 1
     return i, j
