@@ -48,15 +48,17 @@ ignores z, so points of one ping within the fit bound horizontally count once: m
 before, a sphere seen by two beams of one azimuth per ping (12 points, 6 independent)
 taken for a cylinder with a velocity 1.4 m/s off and a standard deviation of 0.05 m/s.
 
-Compiled steps. A moving plane (its IRLS, Hessian and residual scale), the scoring of
-RANSAC's hypotheses and the residuals and normal equations of a moving ball run in numba
-(``_kernels``); numpy keeps the ball's solves and RANSAC's draws. They add in another
-order than numpy's BLAS: equal to rounding (measured: per-point velocities within
-1.3e-13 m/s, trajectories of the 12 bundled scenarios bit-identical, paired sweeps of
-210 episodes with either sonar identical; with the whole moving plane compiled, their
-recorded obstacle velocities within 4e-17 m/s). RANSAC's null vectors come from 4 × 4
-minors, not an SVD: the same inlier sets but at the bound's rounding. ``compiled=False``
-runs the literal numpy steps (the tests compare both).
+Compiled steps. The search of ``_planes`` (RANSAC's draws and hypotheses, each face's
+moving-plane IRLS, Hessian and residual scale, and its refit), the single moving plane
+and a moving ball's Gauss–Newton loop run in numba (``_kernels``); numpy keeps the
+ball's covariance and the stacking of the faces. They add in another order than numpy's
+BLAS: equal to rounding (measured: per-point velocities within 1.3e-13 m/s, trajectories
+of the 12 bundled scenarios bit-identical, paired sweeps of 210 episodes with either
+sonar identical; with the whole moving plane compiled, the scenarios' recorded obstacle
+velocities within 4e-17 m/s and their vehicle trajectories bit-identical). RANSAC draws
+from the same numpy Generator (numba's ``integers`` is numpy's stream); its null vectors
+come from 4 × 4 minors, not an SVD: the same inlier sets but at the bound's rounding.
+``compiled=False`` runs the literal numpy steps (the tests compare both).
 """
 
 from __future__ import annotations
