@@ -44,6 +44,7 @@ GATE_CHI2 = {1: 10.83, 2: 13.82, 3: 16.27}  # χ²(r) at 99.9 %: larger innovati
 RESTART_AFTER = 3  # consecutive outliers: the filter, not the fits, is wrong; back to the prior
 NORMAL_ANGLE_STD = 0.01  # rad, error of a fitted normal (measured: a static wall's, 0.01)
 NEAR_PRIOR = 0.5  # P / prior variance at least this along a direction: never observed
+_DIAGONAL = np.eye(3, dtype=bool)
 
 
 class VelocityKF:
@@ -62,8 +63,8 @@ class VelocityKF:
         self._streak = 0
 
     def predict(self, dt: float) -> None:
-        self.P = self.P + self.accel_var * dt * dt * np.eye(3)
-        np.minimum(self.P, self.prior_var, out=self.P, where=np.eye(3, dtype=bool))
+        self.P = self.P + self.accel_var * dt * dt * _DIAGONAL
+        np.minimum(self.P, self.prior_var, out=self.P, where=_DIAGONAL)
 
     def std_along(self, directions: FloatArray) -> FloatArray:
         """(n,) velocity standard deviation [m/s] along (n, 3) unit directions."""

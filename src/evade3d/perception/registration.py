@@ -154,7 +154,7 @@ def fit_surface(
     obstacle keeps its shape, and one fit instead of up to four is most of the time)."""
     if len(clouds) < MIN_CLOUDS:
         return None
-    pts = np.vstack(clouds)
+    pts = np.concatenate(clouds)
     tau = np.repeat(np.subtract(times, times[-1]), [len(c) for c in clouds])
     centre = pts.mean(axis=0)
     p = pts - centre
@@ -596,7 +596,7 @@ def _cylinder(
         return None
     x, cov, scale = fit
     lam, vec = _observable_cov(cov[2:4, 2:4])
-    dirs = np.vstack([vec, np.zeros((1, vec.shape[1]))])
+    dirs = np.concatenate([vec, np.zeros((1, vec.shape[1]))])
     v = np.array([x[2], x[3], prior[2]])
     d = newest[:, :2] - x[:2]
     nrm = np.column_stack([d, np.zeros(len(d))])

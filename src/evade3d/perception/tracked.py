@@ -139,8 +139,8 @@ class TrackedPerception:
             sigma[sel] = tr.kf.std_along(_normals_at(tr.clouds[-1], points[sel]))
             updates[sel] = tr.updates
         mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta, ids)
-        all_pts = np.vstack([points, mem_pts])
-        all_vel = np.vstack([vel, mem_vel])
+        all_pts = np.concatenate([points, mem_pts])
+        all_vel = np.concatenate([vel, mem_vel])
         all_sigma = np.concatenate([sigma, mem_sigma])
         widen = np.minimum(
             WIDEN_SIGMAS * all_sigma * self.config.track_widen_time, self.safety_radius
@@ -213,7 +213,7 @@ class TrackedPerception:
                     + speed * age
                 )
         if pts:
-            p, v, w = np.vstack(pts), np.vstack(vel), np.concatenate(widen)
+            p, v, w = np.concatenate(pts), np.concatenate(vel), np.concatenate(widen)
             old = np.concatenate([np.full(len(a), i > 0) for i, a in zip(rank, pts, strict=True)])
             first = _first_per_voxel(p[old], MEMORY_VOXEL)
             keep = np.concatenate([np.flatnonzero(~old), np.flatnonzero(old)[first]])
@@ -253,9 +253,9 @@ class TrackedPerception:
         age = np.repeat([time - c.time for c in clouds], [len(c.points) for c in clouds])
         sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
         vel = np.repeat([tr.velocity for tr, _ in past], sizes, axis=0)
-        world = np.vstack([c.points for c in clouds]) + vel * age[:, None]  # Track.now
+        world = np.concatenate([c.points for c in clouds]) + vel * age[:, None]  # Track.now
         out = ~self.sonar.in_field_of_view(position, psi, theta, world)  # one test per ping
-        normals = np.vstack([c.surface_normals() for c in clouds])
+        normals = np.concatenate([c.surface_normals() for c in clouds])
         ends = np.cumsum(sizes)
         s_n = np.concatenate(
             [

@@ -351,7 +351,7 @@ class Tracker:
             np.array([median(ranges[idx]) for idx in clusters]), self.config.ray_spacing
         )
         seen = [points[thin(idx)] for idx in clusters]
-        every = np.vstack(seen)  # every cluster's points: one query per track
+        every = np.concatenate(seen)  # every cluster's points: one query per track
         ends = np.cumsum([len(q) for q in seen])
         moved = [tr.now(tr.clouds[-1], time) for tr in self.tracks]
         age = np.array([time - tr.clouds[-1].time for tr in self.tracks])
@@ -394,7 +394,7 @@ class Tracker:
         if fov is None or ping.pose is None:
             return [None] * n, [None] * n
         ends = np.cumsum([len(x) for x in moved])[:-1]
-        in_now = np.split(fov(ping.sensor, *ping.pose, np.vstack(moved)), ends)
+        in_now = np.split(fov(ping.sensor, *ping.pose, np.concatenate(moved)), ends)
         in_then: list[np.ndarray | None] = [None] * n
         last_seen: dict[float, list[int]] = {}
         for c, tr in enumerate(self.tracks):
@@ -403,7 +403,7 @@ class Tracker:
         for cs in last_seen.values():
             then = self.tracks[cs[0]].clouds[-1]
             back = [every - self.tracks[c].kf.v * (ping.time - then.time) for c in cs]
-            tests = np.split(fov(then.sensor, *then.pose, np.vstack(back)), len(cs))
+            tests = np.split(fov(then.sensor, *then.pose, np.concatenate(back)), len(cs))
             for c, test in zip(cs, tests, strict=True):
                 in_then[c] = test
         return in_now, in_then
@@ -458,14 +458,14 @@ class Tracker:
                 cloud.normals = np.repeat(fit.normals[:1], len(cloud.points), axis=0)
             return
         sizes = [len(cloud.points) for cloud in history]
-        points = np.vstack([cloud.points for cloud in history])
+        points = np.concatenate([cloud.points for cloud in history])
         ages = np.repeat([newest.time - cloud.time for cloud in history], sizes)
         sensors = np.repeat([cloud.sensor for cloud in history], sizes, axis=0)
         ranges = np.linalg.norm(points - sensors, axis=1)
         radius = np.maximum(cluster_distance(ranges, self.config.ray_spacing), OBLIQUE_MAX)
         d, j = nearest(newest.points, points + fit.velocity * ages[:, None])  # moved on
         near = d <= radius
-        normals = np.vstack([cloud.surface_normals() for cloud in history])
+        normals = np.concatenate([cloud.surface_normals() for cloud in history])
         normals[near] = fit.normals[j[near]]
         for cloud, own in zip(history, np.split(normals, np.cumsum(sizes)[:-1]), strict=True):
             cloud.normals = own
@@ -509,6 +509,6 @@ class Tracker:
             return point_to_point(pts, tr.now(lagged, time), age, v, reach, cfg.noise)
         if not history:
             return None
-        target = np.vstack([tr.now(c, time) for c in history])
+        target = np.concatenate([tr.now(c, time) for c in history])
         ages = np.concatenate([np.full(len(c.points), time - c.time) for c in history])
         return point_to_plane(pts, target, ages, v, reach, cfg.noise)
