@@ -83,3 +83,16 @@ def test_tracked_coast_then_ping_equals_a_skipped_ping():
     cmd_b, rec_b = b.step(7.0, q, V, _wall(7), GOAL)
     np.testing.assert_array_equal(cmd_a, cmd_b)
     assert rec_a.motion_status == rec_b.motion_status
+
+
+@pytest.mark.parametrize("perception", ["paper", "tracked"])
+def test_without_a_ping_the_default_method_slows_at_the_max_rate(perception):
+    # blind, the vehicle slows down (the distance flown on aged data shrinks); with a
+    # ping it may speed up again
+    ev = _run(perception, 6)
+    cmd, rec = ev.step(6.0, np.array([0.0, 50.0, 10.0]), V, None, GOAL)
+    low, high = rec.speed_window
+    assert rec.ping_missing and high > low
+    assert np.linalg.norm(cmd) == pytest.approx(low)
+    cmd, rec = ev.step(7.0, np.array([0.0, 50.0, 10.0]), V, np.empty((0, 3)), GOAL)
+    assert not rec.ping_missing and np.linalg.norm(cmd) > low + 1e-9

@@ -227,6 +227,7 @@ class Evader:
             designated_depth=self.designated_depth,
             explain=self.explain,
             field_of_view=self.field_of_view,
+            data_age=float(seen.details.get("data_age", 0.0)) if missing else 0.0,
         )
         decision: Decision = self.decide(situation)  # Sections 5-6
         cmd = np.array(decision.command, dtype=float)

@@ -44,6 +44,12 @@ goal, one grid step of turn costs more than the progress it gains (~ the sine of
 heading error times the speed), so the cost alone holds that course for good (measured:
 ``gap`` episodes drifting at min_speed, nothing in view, for 200 s).
 
+Without a ping (``Situation.data_age`` > 0) only the slowest speed of the window is a
+candidate: the vehicle slows at the max rate while it flies on aged data, which cannot
+show what came into view since (measured, 30 % of pings missing, ``static-field`` and
+``gap`` episodes 0-19: 7 collisions, 0 with the rule; at full speed 4 missing pings are
+50 m flown blind).
+
 A candidate that would end the step above ``min_depth`` (the sea surface, z = 0 by
 default) is never taken while another exists, and one is safe only if the vehicle can
 still level off r below the surface after it (the surface bounds the water like an
@@ -58,6 +64,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from evade3d.control.goal import goal_command
+from evade3d.control.limits import SpeedWindow
 from evade3d.control.search import build_candidates, speeds, yaw_offsets
 from evade3d.control.situation import Decision, Situation
 from evade3d.geometry import FloatArray, rot_yaw_pitch, unique_rows
@@ -203,11 +210,12 @@ class CostSearch:
         grid = s.config.grid
         yaws = yaw_offsets(s.turn_limit, grid)
         pitches = yaw_offsets(s.turn_limit, grid)  # 0, +, −, ... symmetric
-        cands = build_candidates(
-            s.psi, s.theta, speeds(s.window, grid), pitches, yaws, s.turn_limit
-        )
+        window = s.window
+        if s.data_age > 0.0:  # no ping: slow down at the max rate while blind
+            window = SpeedWindow(window.low, window.low, window.recovering)
+        cands = build_candidates(s.psi, s.theta, speeds(window, grid), pitches, yaws, s.turn_limit)
         goal_cmd, _ = goal_command(
-            s.position, s.velocity, s.goal, s.window.high, self._goal_turn_limit(s)
+            s.position, s.velocity, s.goal, window.high, self._goal_turn_limit(s)
         )
         body = rot_yaw_pitch(s.psi, s.theta).T @ goal_cmd
         g_yaw = float(np.arctan2(body[1], body[0]))

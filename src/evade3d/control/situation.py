@@ -41,6 +41,7 @@ class Situation:
     designated_depth: float | None = None  # m, Sec. 5.3
     explain: bool = False  # a method may return its whole candidate grid in details
     field_of_view: tuple[float, float] | None = None  # rad (horizontal, vertical), if known
+    data_age: float = 0.0  # s: > 0 when no ping came and the points are aged data
 
 
 @dataclass(frozen=True)
