@@ -39,10 +39,10 @@ command is taken (the paper's goal-seeking law, Eq. 22), turning at most half th
 sonar's narrower field of view when the controller knows it (``Evader.use_sonar``),
 so that it does not fly into water the sonar has not looked at (measured, seeds 0-19 of
 paper-{1,2,3}-dense, 50° view: 2 of 60 runs collided with the max-rate turn, none with
-this limit). Slow and heading away from the
-goal, one grid step of turn costs more than the progress it gains (~ the sine of the
-heading error times the speed), so the cost alone holds that course for good (measured:
-``gap`` episodes drifting at min_speed, nothing in view, for 200 s).
+this limit). Slow and heading away from the goal, one grid step of turn costs more than
+the progress it gains (~ the sine of the heading error times the speed), so the cost
+alone holds that course for good (measured: ``gap`` episodes drifting at min_speed,
+nothing in view, for 200 s).
 
 Without a ping (``Situation.data_age`` > 0) only the slowest speed of the window is a
 candidate: the vehicle slows at the max rate while it flies on aged data, which cannot

@@ -32,7 +32,6 @@ memory) is the paper's sonar unless ``use_sonar`` gives another (the simulator d
 from __future__ import annotations
 
 import copy
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -46,13 +45,6 @@ from evade3d.sonar import Sonar
 WIDEN_SIGMAS = 2.0
 LOW_CONFIDENCE_WIDENING = 1.0  # m: points widened more than this are "low confidence"
 MEMORY_VOXEL = 2.0  # m: memory keeps the newest point per voxel of this size
-
-
-@runtime_checkable
-class SonarAware(Protocol):
-    """A perception that models the sonar; the simulator hands it the scenario's."""
-
-    def use_sonar(self, config: SonarConfig) -> None: ...
 
 
 def ray_spacing(config: SonarConfig) -> float:
