@@ -267,17 +267,16 @@ class CostSearch:
                 runner_cost = np.partition(found, 1)[1]
                 if bound[by_bound[lo]] > runner_cost + 1e-9:
                     break
-        if goal_safe and not len(s.points):
-            # nothing seen or remembered: the goal-seeking law (Eq. 22), as in the paper
+        nothing_seen = goal_safe and not len(s.points)
+        if nothing_seen:  # the goal-seeking law (Eq. 22), as in the paper
             safe[0] = True
             self._score(
                 s, vel, np.array([0]), (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
             )
+        if safe.any():
             order = np.lexsort((np.arange(n), cost, ~safe))
-            order = np.concatenate([[0], order[order != 0]])
-            branch = "goal"
-        elif safe.any():
-            order = np.lexsort((np.arange(n), cost, ~safe))
+            if nothing_seen:
+                order = np.concatenate([[0], order[order != 0]])
             branch = "goal" if safe[0] and order[0] == 0 else "cost"
         else:  # least intrusion in the next steps, then the most time, then the cost
             # without a safe candidate the ranking decides where the vehicle goes: every
