@@ -83,6 +83,8 @@ def clean_points(points: ArrayLike) -> tuple[FloatArray, int]:
     if not np.issubdtype(p.dtype, np.floating):
         raise InputError(f"points must be a floating-point array, got dtype {p.dtype}")
     p = p.astype(np.float64, copy=False)
+    if np.isfinite(p.sum()):  # one reduction: every entry finite (an overflow rechecks)
+        return p, 0
     finite = np.all(np.isfinite(p), axis=1)
     dropped = int(len(p) - finite.sum())
     return (p[finite] if dropped else p), dropped
@@ -125,6 +127,7 @@ class Evader:
         self.checker_type = CHECKERS[self.config.implementation]
         self._last_time: float | None = None
         self._last_heading: tuple[float, float] | None = None
+        self._voxel_hint: float | None = None  # m, the last thinned ping's voxel side
         self.field_of_view: tuple[float, float] | None = None  # rad, set by use_sonar
 
     def use_sonar(self, sonar: SonarConfig) -> None:
@@ -157,6 +160,7 @@ class Evader:
             self.decide.reset()
         self._last_time = None
         self._last_heading = None
+        self._voxel_hint = None
 
     def step(
         self,
@@ -184,7 +188,9 @@ class Evader:
             dropped, thinned = 0, Thinning()
         else:
             pts, dropped = clean_points(points)
-            pts, thinned = thin_cloud(pts)  # huge clouds: conservative voxel downsampling
+            pts, thinned = thin_cloud(pts, voxel_hint=self._voxel_hint)  # huge clouds
+            if "thinned" in thinned.details:  # conservative voxel downsampling
+                self._voxel_hint = thinned.details["thinned"]["voxel_m"]
         self._last_time = t
 
         psi, theta, notes = self._heading(v, q, g)

@@ -8,8 +8,10 @@ diagonal). Any point p within r of a segment has
 its kept point k within r + inflation of it, so a command safe for the thinned cloud is
 safe for the full one (Lemma 1 is never weakened, only made stricter). The voxel side is
 the smallest found that keeps at most ``MAX_POINTS`` points; each voxel size tried costs
-one pass over the points (``_kernels.voxel_ids``, a hash table). Clouds at or under the
-limit pass through untouched, so the exact checkers see every point.
+one pass over the points (``_kernels.voxel_ids``, a hash table); the search starts from
+the side that fitted the previous ping when one is given (consecutive pings of one sonar
+need about the same, and it then often takes one pass). Clouds at or under the limit pass
+through untouched, so the exact checkers see every point.
 """
 
 from __future__ import annotations
@@ -36,10 +38,13 @@ class Thinning:
     details: dict[str, Any] = field(default_factory=dict)
 
 
-def thin_cloud(points: FloatArray, max_points: int = MAX_POINTS) -> tuple[FloatArray, Thinning]:
+def thin_cloud(
+    points: FloatArray, max_points: int = MAX_POINTS, voxel_hint: float | None = None
+) -> tuple[FloatArray, Thinning]:
     """(k, 3) points with k <= max_points, and the radius inflation that keeps it safe.
 
     points : (n, 3) finite float. Returns the input itself when n <= max_points.
+    voxel_hint : m, the first voxel side tried (the last ping's ``voxel_m``), or None.
     """
     n = len(points)
     if n <= max_points:
@@ -49,6 +54,8 @@ def thin_cloud(points: FloatArray, max_points: int = MAX_POINTS) -> tuple[FloatA
     low, high = _kernels.bounds(points)
     extent = np.maximum(high - low, 1e-9)
     h = float(np.prod(extent) / max_points) ** (1.0 / 3.0)  # fills the box: too coarse
+    if voxel_hint is not None and np.isfinite(voxel_hint) and voxel_hint > 0.0:
+        h = min(h, float(voxel_hint))
     limit = _COUNT_LIMIT * max_points  # counts stop there (an underestimate beyond)
     fits, too_fine = None, None  # smallest voxel known to fit, largest known not to
     ids = (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
