@@ -64,3 +64,61 @@ def test_every_point_has_a_kept_point_within_the_inflation():
     gap, _ = cKDTree(kept).query(pts)
     assert gap.max() <= thinning.inflation
     assert thinning.details["thinned"]["points_kept"] == len(kept)
+
+
+def test_a_voxel_hint_is_where_the_search_starts_and_keeps_it_safe():
+    pts = _cloud(6, n=100_000)
+    kept, cold = thin_cloud(pts, max_points=5_000)
+    calls = []
+    original = _kernels.voxel_ids
+
+    def counted(*args):
+        calls.append(args[2])
+        return original(*args)
+
+    _kernels.voxel_ids = counted
+    try:
+        again, warm = thin_cloud(
+            pts, max_points=5_000, voxel_hint=cold.details["thinned"]["voxel_m"]
+        )
+    finally:
+        _kernels.voxel_ids = original
+    assert calls[0] == cold.details["thinned"]["voxel_m"]
+    assert len(calls) == 1  # the last ping's size fits again: one pass
+    np.testing.assert_array_equal(again, kept)
+    assert warm.inflation == cold.inflation
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_row_ids_group_rows_as_np_unique_does(seed):
+    rng = np.random.default_rng(seed)
+    keys = rng.integers(-3, 4, size=(5_000, 6))
+    ids = np.empty(len(keys), dtype=np.int64)
+    count = _kernels.row_ids(keys, ids, len(keys))
+    _, first, oracle = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    assert count == len(first)
+    relabel = np.empty(len(first), dtype=np.int64)
+    relabel[np.argsort(first)] = np.arange(len(first))
+    np.testing.assert_array_equal(ids, relabel[oracle.ravel()])
+    assert _kernels.row_ids(keys, ids, 100) == 101
+
+
+def test_group_spheres_are_numpys_centroids_means_and_covering_radii():
+    rng = np.random.default_rng(7)
+    pts = rng.normal(size=(4_000, 3)) * 20.0
+    vel = rng.normal(size=(4_000, 3))
+    radii = rng.uniform(1.0, 5.0, size=4_000)
+    ids = rng.integers(0, 300, size=4_000)
+    ids[:300] = np.arange(300)
+    centre, mean_v, radius = _kernels.group_spheres(pts, vel, radii, ids, 300)
+    counts = np.bincount(ids)
+    oracle_c, oracle_v = np.zeros((300, 3)), np.zeros((300, 3))
+    np.add.at(oracle_c, ids, pts)
+    np.add.at(oracle_v, ids, vel)
+    oracle_c /= counts[:, None]
+    oracle_v /= counts[:, None]
+    oracle_r = np.zeros(300)
+    np.maximum.at(oracle_r, ids, np.linalg.norm(pts - oracle_c[ids], axis=1) + radii)
+    np.testing.assert_array_equal(centre, oracle_c)  # bit for bit: numpy's operation order
+    np.testing.assert_array_equal(mean_v, oracle_v)
+    np.testing.assert_array_equal(radius, oracle_r)

@@ -211,3 +211,71 @@ def nearest_to_centroid(points, ids, count):
         d2 = points[i, 2] - points[k, 2]
         spread = max(spread, np.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
     return keep, spread
+
+
+@_jit
+def row_ids(keys, ids, limit):
+    """``voxel_ids`` for given (n, m) int64 rows: each row's group in ``ids``, groups
+    numbered in order of first appearance, and the number of groups (``limit`` + 1 as
+    soon as there are more than ``limit``; ``ids`` is then incomplete)."""
+    n, m = keys.shape
+    size = 2
+    while size < 2 * min(n, limit + 1):
+        size *= 2
+    slot_group = np.full(size, -1, dtype=np.int64)
+    slot_row = np.empty(size, dtype=np.int64)  # the first row of the slot's group
+    count = 0
+    for i in range(n):
+        s = np.int64(0)
+        for j in range(m):
+            s = (s * 1000003) ^ keys[i, j]
+        s = (s ^ (s >> 29)) & (size - 1)
+        while True:
+            g = slot_group[s]
+            if g < 0:
+                if count == limit:
+                    return count + 1
+                slot_group[s] = count
+                slot_row[s] = i
+                ids[i] = count
+                count += 1
+                break
+            first = slot_row[s]
+            same = True
+            for j in range(m):
+                if keys[first, j] != keys[i, j]:
+                    same = False
+                    break
+            if same:
+                ids[i] = g
+                break
+            s = (s + 1) & (size - 1)
+    return count
+
+
+@_jit
+def group_spheres(points, velocities, radii, ids, count):
+    """Per group: the centroid, the mean velocity and the radius that covers every
+    member's sphere (distance to the centroid plus its radius), with numpy's order of
+    operations (``np.add.at`` in input order, then the division)."""
+    centre = np.zeros((count, 3))
+    mean_v = np.zeros((count, 3))
+    members = np.zeros(count, dtype=np.int64)
+    for i in range(points.shape[0]):
+        g = ids[i]
+        for a in range(3):
+            centre[g, a] += points[i, a]
+            mean_v[g, a] += velocities[i, a]
+        members[g] += 1
+    for g in range(count):
+        for a in range(3):
+            centre[g, a] /= members[g]
+            mean_v[g, a] /= members[g]
+    radius = np.zeros(count)
+    for i in range(points.shape[0]):
+        g = ids[i]
+        d0 = points[i, 0] - centre[g, 0]
+        d1 = points[i, 1] - centre[g, 1]
+        d2 = points[i, 2] - centre[g, 2]
+        radius[g] = max(radius[g], np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) + radii[i])
+    return centre, mean_v, radius

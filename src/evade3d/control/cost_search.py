@@ -67,7 +67,7 @@ from evade3d.control.goal import goal_command
 from evade3d.control.limits import SpeedWindow
 from evade3d.control.search import build_candidates, speeds, yaw_offsets
 from evade3d.control.situation import Decision, Situation
-from evade3d.geometry import FloatArray, rot_yaw_pitch, unique_rows
+from evade3d.geometry import FloatArray, rot_yaw_pitch
 
 _CHUNK_ELEMENTS = 32_768  # candidate-point pairs per numpy batch: small enough for the cache
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
@@ -165,29 +165,24 @@ def representatives(
     n = len(points)
     if n <= max_points:
         return points, velocities, radii
+    from evade3d.control import _kernels  # numba: imported on first use only
+
+    ids = np.empty(n, dtype=np.int64)
     side = float(radii.min()) / 2.0
     v_bin = 0.1
     vkey = np.round(velocities / v_bin).astype(np.int64)
-    while len(unique_rows(vkey)[0]) > max_points:  # points of many velocities: coarser bins
+    while _kernels.row_ids(vkey, ids, max_points) > max_points:  # many velocities: coarser
         v_bin *= 2.0
         vkey = np.round(velocities / v_bin).astype(np.int64)
     while True:
         key = np.column_stack([np.floor(points / side).astype(np.int64), vkey])
-        _, inverse, counts = unique_rows(key)
-        if len(counts) <= max_points:
+        k = _kernels.row_ids(key, ids, max_points)
+        if k <= max_points:
             break
         side *= 2.0
-    k = len(counts)
-    centre = np.zeros((k, 3))
-    mean_v = np.zeros((k, 3))
-    np.add.at(centre, inverse, points)
-    np.add.at(mean_v, inverse, velocities)
-    centre /= counts[:, None]
-    mean_v /= counts[:, None]
-    spread = np.linalg.norm(points - centre[inverse], axis=1) + radii
-    radius = np.zeros(k)
-    np.maximum.at(radius, inverse, spread)
-    return centre, mean_v, radius
+    return _kernels.group_spheres(
+        points, np.ascontiguousarray(velocities, dtype=float), radii, ids, k
+    )
 
 
 class CostSearch:
