@@ -334,3 +334,22 @@ def test_a_million_points_are_thinned_not_refused():
     assert info["points_in"] == 1_000_000 and info["points_kept"] == rec.points_used
     assert rec.points_used <= 65_536 and info["radius_inflation_m"] > 0.0
     assert np.all(np.isfinite(cmd))
+
+
+def test_compiled_cell_bounds_are_numpys_to_rounding():
+    # numpy's reduceat sums in another order; the traversal's margin (>= 1 mm) covers it
+    from evade3d.control import _kernels
+    from evade3d.control.fast import cell_stats
+
+    rng = np.random.default_rng(11)
+    p = rng.normal(size=(3_000, 3)) * 40.0
+    r = rng.uniform(4.0, 9.0, size=3_000)
+    v = rng.normal(size=(3_000, 3))
+    start = np.r_[0, np.sort(rng.choice(np.arange(1, 3_000), size=400, replace=False))]
+    u = v[start] + 0.01
+    for ours, numpys in zip(
+        _kernels.cell_stats(start, p, r, v, u, 80.0),
+        cell_stats(start, p, r, v, u, 80.0),
+        strict=True,
+    ):
+        np.testing.assert_allclose(ours, numpys, rtol=1e-12, atol=1e-12)

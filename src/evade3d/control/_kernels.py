@@ -279,3 +279,39 @@ def group_spheres(points, velocities, radii, ids, count):
         d2 = points[i, 2] - centre[g, 2]
         radius[g] = max(radius[g], np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) + radii[i])
     return centre, mean_v, radius
+
+
+@_jit
+def cell_stats(start, p, r, v, u, horizon):
+    """``fast.cell_stats`` in one pass per cell (the same to rounding: numpy's reduceat
+    sums in another order, far inside the traversal's margin)."""
+    k, n = start.shape[0], p.shape[0]
+    centre = np.zeros((k, 3))
+    slack = np.empty(k)
+    r_min = np.empty(k)
+    r_max = np.empty(k)
+    for c in range(k):
+        a = start[c]
+        b = start[c + 1] if c + 1 < k else n
+        for i in range(a, b):
+            for j in range(3):
+                centre[c, j] += p[i, j]
+        for j in range(3):
+            centre[c, j] /= b - a
+        spread, nu = 0.0, 0.0
+        lo, hi = r[a], r[a]
+        for i in range(a, b):
+            d0 = p[i, 0] - centre[c, 0]
+            d1 = p[i, 1] - centre[c, 1]
+            d2 = p[i, 2] - centre[c, 2]
+            spread = max(spread, np.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
+            e0 = v[i, 0] - u[c, 0]
+            e1 = v[i, 1] - u[c, 1]
+            e2 = v[i, 2] - u[c, 2]
+            nu = max(nu, np.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
+            lo = min(lo, r[i])
+            hi = max(hi, r[i])
+        slack[c] = spread + nu * horizon
+        r_min[c] = lo
+        r_max[c] = hi
+    return centre, slack, r_min, r_max

@@ -43,6 +43,19 @@ class CompiledChecker(FastChecker):
         )
         return out
 
+    def _octree(self) -> _Octree:
+        if self._tree is None:
+            from evade3d.control import _kernels  # numba: imported on first use only
+
+            self._tree = _Octree.build(
+                self.points - self.position,
+                self.point_velocities,
+                self.radii,
+                self.horizon,
+                _kernels.cell_stats,
+            )
+        return self._tree
+
     def _nearest_first(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         if self._flat is None:
             rel = self.points - self.position

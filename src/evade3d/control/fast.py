@@ -29,6 +29,7 @@ not approximate; it avoids work.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -248,8 +249,15 @@ class _Octree:
 
     @classmethod
     def build(
-        cls, rel: FloatArray, velocities: FloatArray, radii: FloatArray, horizon: float
+        cls,
+        rel: FloatArray,
+        velocities: FloatArray,
+        radii: FloatArray,
+        horizon: float,
+        cell_stats: CellStats | None = None,
     ) -> _Octree:
+        """``cell_stats``: the per-cell bounds (``cell_stats``, numpy, by default; the
+        compiled checker passes its kernel, which computes the same)."""
         group, group_velocity = _velocity_groups(velocities)
         low = rel.min(axis=0)
         extent = float((rel.max(axis=0) - low).max())
@@ -266,7 +274,9 @@ class _Octree:
             key = code >> np.int64(3 * depth)
             new = np.r_[True, (key[1:] != key[:-1]) | (group[1:] != group[:-1])]
             start = np.flatnonzero(new)
-            levels.append(_level(start, p, r, v, group, group_velocity, horizon, below))
+            levels.append(
+                _level(start, p, r, v, group_velocity[group[start]], horizon, below, cell_stats)
+            )
             below = start
             if len(start) <= _TOP_CELLS or 3 * (depth + 1) >= 3 * _AXIS_BITS:
                 break
@@ -276,23 +286,40 @@ class _Octree:
         return cls(order=order, levels=tuple(levels), margin=1e-3 + 1e-7 * scale)
 
 
-def _level(
-    start: np.ndarray,
-    p: FloatArray,
-    r: FloatArray,
-    v: FloatArray,
-    group: np.ndarray,
-    group_velocity: FloatArray,
-    horizon: float,
-    below: np.ndarray | None,
-) -> _Level:
+def cell_stats(
+    start: np.ndarray, p: FloatArray, r: FloatArray, v: FloatArray, u: FloatArray, horizon: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """(centre, slack ρ + ν·k_p·dt, r_min, r_max) of the cells starting at ``start``
+    (sorted points p with radii r and velocities v; u the cells' velocities)."""
     n = len(p)
     count = np.diff(np.r_[start, n])
     centre = np.add.reduceat(p, start, axis=0) / count[:, None]
     cell_of = np.repeat(np.arange(len(start)), count)
     spread = np.maximum.reduceat(np.linalg.norm(p - centre[cell_of], axis=1), start)
-    u = group_velocity[group[start]]
     nu = np.maximum.reduceat(np.linalg.norm(v - u[cell_of], axis=1), start)
+    return (
+        centre,
+        spread + nu * horizon,
+        np.minimum.reduceat(r, start),
+        np.maximum.reduceat(r, start),
+    )
+
+
+CellStats = Callable[..., tuple[FloatArray, FloatArray, FloatArray, FloatArray]]
+
+
+def _level(
+    start: np.ndarray,
+    p: FloatArray,
+    r: FloatArray,
+    v: FloatArray,
+    u: FloatArray,
+    horizon: float,
+    below: np.ndarray | None,
+    stats: CellStats | None,
+) -> _Level:
+    centre, slack, r_min, r_max = (stats or cell_stats)(start, p, r, v, u, horizon)
+    count = np.diff(np.r_[start, len(p)])
     if below is None:
         child_first = child_count = np.zeros(len(start), dtype=np.int64)
     else:
@@ -305,9 +332,9 @@ def _level(
         centre=centre,
         centre_sq=np.einsum("ij,ij->i", centre, centre),
         velocity=u,
-        slack=spread + nu * horizon,
-        r_min=np.minimum.reduceat(r, start),
-        r_max=np.maximum.reduceat(r, start),
+        slack=slack,
+        r_min=r_min,
+        r_max=r_max,
         child_first=child_first,
         child_count=child_count,
     )
