@@ -11,9 +11,10 @@ import pytest
 from scipy.spatial import cKDTree
 
 from evade3d.config import BoxConfig, ControllerConfig, CylinderConfig, SonarConfig, SphereConfig
+from evade3d.geometry import rot_yaw_pitch as sonar_rotation
 from evade3d.perception.paper import MotionStatus, PaperVelocityEstimator
 from evade3d.perception.segmentation import euclidean_clusters
-from evade3d.perception.tracked import TrackedPerception, ray_spacing
+from evade3d.perception.tracked import FieldOfView, TrackedPerception, ray_spacing
 from evade3d.perception.tracking import local_normals, nearest
 from evade3d.sim import simulate
 from evade3d.sonar import Sonar
@@ -248,6 +249,32 @@ def test_local_normals_compiled_equals_numpy(box):
     assert 0.5 < fitted.mean() < 1.0  # most points have a normal, some do not
     np.testing.assert_array_equal(np.any(got != view, axis=1), fitted)
     np.testing.assert_allclose(np.abs(np.sum(got * ref, axis=1)), 1.0, rtol=0, atol=1e-9)
+
+
+def test_field_of_view_compiled_equals_the_sonar():
+    # points all around, some on the edges of the field (azimuth, elevation, range)
+    rng = np.random.default_rng(8)
+    for config in (SONAR, SonarConfig(horizontal_fov_deg=50.0, vertical_fov_deg=30.0)):
+        sonar = Sonar(config)
+        h, v = config.horizontal_fov / 2.0, config.vertical_fov / 2.0
+        h2, v2 = min(2 * h, np.pi), min(2 * v, np.pi / 2)  # about half of them inside
+        azimuth = np.concatenate([rng.uniform(-h2, h2, 300), [h, -h, h, 0.0, 0.0]])
+        elevation = np.concatenate([rng.uniform(-v2, v2, 300), [0.0, 0.0, v, v, -v]])
+        rho = np.concatenate([rng.uniform(0.0, 1.5 * config.range, 300), np.full(5, 50.0)])
+        rho[:20] = config.range
+        body = rho[:, None] * np.column_stack(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                -np.sin(elevation),
+            ]
+        )
+        for psi, theta in ((0.0, 0.0), (np.pi / 2, 0.0), (-2.0, 0.4)):
+            q = rng.normal(0.0, 20.0, 3)
+            points = q + body @ sonar_rotation(psi, theta).T
+            want = FieldOfView(sonar, compiled=False)(q, psi, theta, points)
+            assert 0.05 < want.mean() < 0.95
+            np.testing.assert_array_equal(FieldOfView(sonar)(q, psi, theta, points), want)
 
 
 def test_nearest_equals_the_k_d_tree():

@@ -2,7 +2,8 @@
 (numba; imported, and all compiled or loaded from the cache, on first use).
 
 Segmentation: ``same_surface`` is ``segmentation.oblique_pairs``' test of one pair of
-neighbouring beams (the β rule and the gap), pair by pair; ``grid_pairs`` walks the beam
+neighbouring beams (the β rule and the gap), pair by pair; ``in_view`` the field-of-view
+test of ``tracked.FieldOfView``; ``grid_pairs`` walks the beam
 grid of ``segmentation.grid_neighbours``; ``close_pairs`` is ``cKDTree.query_pairs`` by
 brute force for a small ping; ``components`` labels the connected components of an edge
 list by union–find, numbered by first appearance (what
@@ -59,6 +60,23 @@ def same_surface(u, points, ranges, i, j, bound, beta_min, max_gap, keep):
         far, near = max(ranges[a], ranges[b]), min(ranges[a], ranges[b])
         y, x = near * sin_psi, far - near * cos_psi
         keep[k] = y * cos_min - x * sin_min >= 0.0 and (y > 0.0 or x < 0.0)  # atan2(0, 0) = 0
+
+
+@_jit
+def in_view(body, max_range, half_h, half_v):
+    """``sonar.Sonar.in_field_of_view``'s test of body-frame points (n, 3), with its
+    arithmetic: within ``max_range`` [m], |azimuth| ≤ ``half_h`` and |elevation| ≤
+    ``half_v`` [rad]; (n,) bool."""
+    out = np.empty(body.shape[0], dtype=np.bool_)
+    for r in range(body.shape[0]):
+        x, y, z = body[r, 0], body[r, 1], body[r, 2]
+        horiz = np.hypot(x, y)
+        out[r] = (
+            np.hypot(horiz, z) <= max_range
+            and abs(np.arctan2(y, x)) <= half_h
+            and abs(np.arctan2(-z, horiz)) <= half_v
+        )
+    return out
 
 
 @_jit
@@ -614,6 +632,7 @@ def _warm_up() -> None:
     same_surface(p, p, np.ones(4), i, i + 1, 0.5, 0.1, 5.0, np.empty(3, dtype=np.bool_))
     components(4, i, i + 1)
     grid_pairs(i, i, np.full(16, -1, dtype=np.int64), np.array([1, 4], dtype=np.int64))
+    in_view(p, 2.0, 1.0, 1.0)
     close_pairs(p, 1.5)
     plane_scatter(p, tau, w, np.empty((4, 3)))
     plane_irls(p, tau, 0.05, 10, 1e-4, 1.345, 1.4826)

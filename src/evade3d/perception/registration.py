@@ -498,6 +498,18 @@ def _compiled_faces(
     return [_MovingPlane(normal[i], *offset[i].tolist(), int(pings[i])) for i in range(count)]
 
 
+_SEED = np.random.PCG64(0)
+_SEED_STATE = _SEED.state
+_SEEDED = np.random.Generator(_SEED)
+
+
+def _seeded() -> np.random.Generator:
+    """``np.random.default_rng(0)``'s stream from its start: one Generator, its state
+    set back (a tenth of the time of seeding a new one)."""
+    _SEED.state = _SEED_STATE
+    return _SEEDED
+
+
 def _planes(
     p: FloatArray,
     tau: FloatArray,
@@ -511,7 +523,7 @@ def _planes(
     ``compiled``: the search for them in one numba call (``_kernels.moving_faces``: the
     steps of ``_moving_faces``, compiled), else those steps."""
     bound = FIT_SIGMAS * noise + FIT_SLACK
-    rng = np.random.default_rng(0)  # fixed: the same clouds give the same fit
+    rng = _seeded()  # fixed: the same clouds give the same fit
     planes = (
         _compiled_faces(p, tau, noise, speed, bound, rng)
         if compiled

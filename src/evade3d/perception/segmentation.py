@@ -60,6 +60,7 @@ by more than the voxel diagonal.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -217,6 +218,15 @@ def _direction_neighbours(
     return i[ok].astype(np.int64), j[ok].astype(np.int64)
 
 
+@functools.lru_cache(maxsize=8)
+def body_rotation(psi: float, theta: float) -> FloatArray:
+    """``geometry.rot_yaw_pitch(psi, theta)``, read-only and kept for the last poses (a
+    ping's is asked for by the beam grid and every field-of-view test at it)."""
+    rot = rot_yaw_pitch(psi, theta)
+    rot.setflags(write=False)
+    return rot
+
+
 @dataclass(frozen=True, eq=False)
 class BeamGrid:
     """The beam of each point on the sonar's regular grid of ``rows`` (elevation) ×
@@ -234,7 +244,7 @@ class BeamGrid:
         """The beam bin each point's direction falls in, body frame of yaw ψ and pitch θ
         [rad] (``Sonar.in_field_of_view``'s angles); directions outside the field of view
         take the outermost bin."""
-        body = (points - sensor) @ rot_yaw_pitch(psi, theta)
+        body = (points - sensor) @ body_rotation(psi, theta)
         azimuth = np.arctan2(body[:, 1], body[:, 0])
         elevation = np.arctan2(-body[:, 2], np.hypot(body[:, 0], body[:, 1]))
         rows, cols = config.vertical_rays, config.horizontal_rays

@@ -38,7 +38,7 @@ import numpy as np
 from evade3d.config import ControllerConfig, SonarConfig
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
-from evade3d.perception.segmentation import BeamGrid, euclidean_clusters
+from evade3d.perception.segmentation import BeamGrid, body_rotation, euclidean_clusters
 from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest
 from evade3d.sonar import Sonar
 
@@ -80,6 +80,28 @@ def _first_per_voxel(points: FloatArray, voxel: float) -> np.ndarray:
     return np.unique(key, return_index=True)[1]
 
 
+class FieldOfView:
+    """``Sonar.in_field_of_view`` of ``sonar`` without its input checks: the rotation of
+    each pose computed once (``body_rotation``), the angles in one numba call
+    (``_kernels.in_view``: the sonar's arithmetic, the same booleans); ``compiled=False``
+    calls the sonar's."""
+
+    def __init__(self, sonar: Sonar, compiled: bool = True) -> None:
+        self.sonar = sonar
+        self.compiled = compiled
+
+    def __call__(
+        self, position: FloatArray, psi: float, theta: float, points: FloatArray
+    ) -> np.ndarray:
+        if not self.compiled:
+            return self.sonar.in_field_of_view(position, psi, theta, points)
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        cfg = self.sonar.config
+        body = (points - position) @ body_rotation(psi, theta)
+        return _kernels.in_view(body, cfg.range, cfg.horizontal_fov / 2.0, cfg.vertical_fov / 2.0)
+
+
 class TrackedPerception:
     """Per-obstacle tracks; see the module docstring."""
 
@@ -93,6 +115,7 @@ class TrackedPerception:
     def use_sonar(self, config: SonarConfig) -> None:
         """Model this sonar (beam spacing, field of view); forgets every track."""
         self.sonar = Sonar(config)
+        self.in_field_of_view = FieldOfView(self.sonar)
         self._last_time = None  # time of the last ping (for the age of coasted data)
         cfg = self.config
         self.tracker = Tracker(
@@ -105,7 +128,7 @@ class TrackedPerception:
                 lag_steps=cfg.icp_lag_steps,
                 noise=max(config.noise_std, 1e-3),
             ),
-            field_of_view=self.sonar.in_field_of_view,
+            field_of_view=self.in_field_of_view,
         )
 
     def reset(self) -> None:
@@ -191,7 +214,7 @@ class TrackedPerception:
                 world = cloud.points + kf.v * age
                 keep = np.ones(len(world), dtype=bool)
                 if i:  # older clouds: only what the newest one cannot stand for
-                    keep = ~self.sonar.in_field_of_view(position, psi, theta, world)
+                    keep = ~self.in_field_of_view(position, psi, theta, world)
                 m = int(keep.sum())
                 if not m:
                     continue
@@ -246,7 +269,7 @@ class TrackedPerception:
         sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
         vel = np.repeat([tr.velocity for tr, _ in past], sizes, axis=0)
         world = np.concatenate([c.points for c in clouds]) + vel * age[:, None]  # Track.now
-        out = ~self.sonar.in_field_of_view(position, psi, theta, world)  # one test per ping
+        out = ~self.in_field_of_view(position, psi, theta, world)  # one test per ping
         normals = np.concatenate([c.surface_normals() for c in clouds])
         ends = np.cumsum(sizes)
         s_n = np.concatenate(

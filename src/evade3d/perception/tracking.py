@@ -356,7 +356,8 @@ class Tracker:
         moved = [tr.now(tr.clouds[-1], time) for tr in self.tracks]
         age = np.array([time - tr.clouds[-1].time for tr in self.tracks])
         sigma = np.sqrt(np.linalg.eigvalsh(np.array([tr.kf.P for tr in self.tracks]))[:, -1]) * age
-        in_now, in_then = self._overlaps(ping, moved, every)
+        # only a resolved cluster compares the part both pings could see
+        in_now, in_then = self._overlaps(ping, moved, every, any(reach <= OBLIQUE_MAX))
         for c, tr in enumerate(self.tracks):
             normals = tr.clouds[-1].surface_normals()
             ahead_all, near_all = nearest(moved[c], every)  # cluster -> track
@@ -384,14 +385,15 @@ class Tracker:
         return cost, gate, same
 
     def _overlaps(
-        self, ping: _Ping, moved: list[FloatArray], every: FloatArray
+        self, ping: _Ping, moved: list[FloatArray], every: FloatArray, wanted: bool = True
     ) -> tuple[list[np.ndarray | None], list[np.ndarray | None]]:
         """Per track: which of its newest points, ``moved`` on to now, this ping could
         see; and which of the clusters' points ``every``, moved back by its velocity, its
-        newest ping could have seen (None without a ``field_of_view`` or the poses). One
-        field-of-view test per pose: tracks last seen at one ping share its pose."""
+        newest ping could have seen (None without a ``field_of_view``, the poses or if not
+        ``wanted``). One field-of-view test per pose: tracks last seen at one ping share
+        its pose."""
         fov, n = self.field_of_view, len(self.tracks)
-        if fov is None or ping.pose is None:
+        if fov is None or ping.pose is None or not wanted:
             return [None] * n, [None] * n
         ends = np.cumsum([len(x) for x in moved])[:-1]
         in_now = np.split(fov(ping.sensor, *ping.pose, np.concatenate(moved)), ends)
