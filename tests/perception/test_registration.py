@@ -10,6 +10,7 @@ from evade3d.perception.registration import (
     _plane_irls,
     _planes,
     _ransac_plane,
+    unit_rows,
 )
 
 
@@ -27,6 +28,14 @@ def _moving_wall(rng, pings=5, per_ping=80):
     out = rng.random(len(tau)) < 0.05
     p[out] += rng.normal(0, 3.0, (out.sum(), 3))
     return p - p.mean(axis=0), tau
+
+
+def test_unit_rows_compiled_equals_numpy():
+    rng = np.random.default_rng(9)
+    v = rng.normal(0.0, 1.0, (500, 3)) * rng.uniform(1e-12, 1e3, (500, 1))
+    v[:3] = 0.0  # zero rows stay zero
+    np.testing.assert_array_equal(unit_rows(v), unit_rows(v, compiled=False))
+    np.testing.assert_array_equal(unit_rows(v[:, [2, 0, 1]]), unit_rows(v[:, [2, 0, 1]], False))
 
 
 def test_plane_irls_compiled_equals_numpy():

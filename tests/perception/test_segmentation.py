@@ -117,6 +117,10 @@ def test_beam_grid_of_a_ping_is_its_beams():
     assert len(ping.points) > 1000
     beams = BeamGrid.of_points(cfg, ping.points, q, psi, theta)
     assert np.array_equal(beams.cell, ping.ray_ids)
+    outside = np.random.default_rng(1).normal(0.0, 100.0, (500, 3))  # all around: clipped
+    for pts in (ping.points, outside):
+        want = BeamGrid.of_points(cfg, pts, q, psi, theta, compiled=False).cell
+        assert np.array_equal(BeamGrid.of_points(cfg, pts, q, psi, theta).cell, want)
 
 
 def test_components_are_numbered_by_first_point():
@@ -205,15 +209,17 @@ def test_beam_cells_must_match_the_points():
         euclidean_clusters(pts, SENSOR, COARSE, BeamGrid(4, 4, np.array([0, 1])))
 
 
-def test_close_pairs_are_the_k_d_tree_pairs_either_side_of_the_brute_force_bound():
-    from scipy.spatial import cKDTree
-
-    from evade3d.perception.segmentation import BRUTE_FORCE_POINTS, _close_pairs
+def test_joined_pairs_compiled_are_the_k_d_tree_ones_either_side_of_the_brute_force_bound():
+    from evade3d.perception.segmentation import BRUTE_FORCE_POINTS, _joined_pairs
 
     rng = np.random.default_rng(8)
+    sensor = np.array([0.0, 0.0, -30.0])
     for n in (2, 60, BRUTE_FORCE_POINTS + 40):
         pts = rng.normal(0.0, 20.0, (n, 3))
-        i, j = _close_pairs(pts, 9.0)
-        want = {tuple(p) for p in cKDTree(pts).query_pairs(9.0, output_type="ndarray").tolist()}
-        assert set(zip(i.tolist(), j.tolist(), strict=True)) == want and len(i) == len(want)
-        assert n < 60 or len(want) > 10  # pairs were there to find
+        ranges = np.linalg.norm(pts - sensor, axis=1)
+        for spacing in (0.2, 0.4):  # most pairs within the radius are beyond d_ij
+            i, j = _joined_pairs(pts, ranges, spacing)
+            ri, rj = _joined_pairs(pts, ranges, spacing, compiled=False)
+            want = set(zip(ri.tolist(), rj.tolist(), strict=True))
+            assert set(zip(i.tolist(), j.tolist(), strict=True)) == want and len(i) == len(want)
+            assert n < 60 or len(want) > 10  # pairs were there to find

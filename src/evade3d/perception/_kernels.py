@@ -2,16 +2,18 @@
 (numba; imported, and all compiled or loaded from the cache, on first use).
 
 Segmentation: ``same_surface`` is ``segmentation.oblique_pairs``' test of one pair of
-neighbouring beams (the β rule and the gap), pair by pair; ``in_view`` the field-of-view
-test of ``tracked.FieldOfView``; ``grid_pairs`` walks the beam
-grid of ``segmentation.grid_neighbours``; ``close_pairs`` is ``cKDTree.query_pairs`` by
-brute force for a small ping; ``components`` labels the connected components of an edge
-list by union–find, numbered by first appearance (what
-``scipy.sparse.csgraph.connected_components`` and a renumbering give).
+neighbouring beams (the β rule and the gap), pair by pair; ``beam_cells`` the beam of each
+point (``segmentation.BeamGrid``); ``grid_pairs`` walks the beam grid of
+``segmentation.grid_neighbours``; ``joined_pairs`` is ``cKDTree.query_pairs`` and the
+clustering distance's test by brute force for a small ping; ``components`` labels the
+connected components of an edge list by union–find, numbered by first appearance (what
+``scipy.sparse.csgraph.connected_components`` and a renumbering give); ``in_view`` is the
+field-of-view test of ``tracked.FieldOfView``.
 
 Tracking: ``nearest`` is a brute-force k-nearest-neighbour query; ``planar_normals`` the
 neighbourhood scatters of ``tracking.local_normals`` and their eigen-decompositions
-(``eigh3``, Jacobi rotations).
+(``eigh3``, Jacobi rotations); ``unit_rows`` the unit directions of
+``registration.unit_rows``.
 
 Registration: ``plane_scatter`` and ``huber_weights`` are the sums of one IRLS step of a
 moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
@@ -100,32 +102,63 @@ def grid_pairs(at, first, grid, steps):
 
 
 @_jit
-def _within(points, a, b, r2):
-    """‖points[a] − points[b]‖² ≤ r2, summed as the k-D tree sums it."""
+def _joined(points, ranges, a, b, r2, factor, floor):
+    """Points a, b within ``r2`` squared and within max(``factor``·(ρ_a + ρ_b) / 2,
+    ``floor``): ``segmentation._joined_pairs``' test, summed as numpy sums it."""
     d0 = points[a, 0] - points[b, 0]
     d1 = points[a, 1] - points[b, 1]
     d2 = points[a, 2] - points[b, 2]
-    return d0 * d0 + d1 * d1 + d2 * d2 <= r2
+    s = d0 * d0 + d1 * d1 + d2 * d2
+    return s <= r2 and math.sqrt(s) <= max(factor * ((ranges[a] + ranges[b]) / 2.0), floor)
 
 
 @_jit
-def close_pairs(points, radius):
+def joined_pairs(points, ranges, radius, factor, floor):
     """(i, j), i < j in lexicographic order: the pairs of ``points`` (n, 3) within
-    ``radius`` (``cKDTree.query_pairs``, its squared distances against radius²)."""
+    ``radius`` (``cKDTree.query_pairs``, its squared distances against radius²) and
+    within their clustering distance (``_joined``)."""
     n, r2 = points.shape[0], radius * radius
     count = 0
     for a in range(n):
         for b in range(a + 1, n):
-            count += _within(points, a, b, r2)
+            count += _joined(points, ranges, a, b, r2, factor, floor)
     i = np.empty(count, dtype=np.int64)
     j = np.empty(count, dtype=np.int64)
     k = 0
     for a in range(n):
         for b in range(a + 1, n):
-            if _within(points, a, b, r2):
+            if _joined(points, ranges, a, b, r2, factor, floor):
                 i[k], j[k] = a, b
                 k += 1
     return i, j
+
+
+@_jit
+def beam_cells(body, hfov, vfov, rows, cols):
+    """``segmentation.BeamGrid.of_points``' beam of each body-frame point (n, 3), with its
+    arithmetic: (n,) int64 row·cols + col, clipped to the grid of ``rows`` × ``cols``
+    beams over ``hfov`` × ``vfov`` rad."""
+    cell = np.empty(body.shape[0], dtype=np.int64)
+    for r in range(body.shape[0]):
+        x, y, z = body[r, 0], body[r, 1], body[r, 2]
+        azimuth = np.arctan2(y, x)
+        elevation = np.arctan2(-z, np.hypot(x, y))
+        col = int(np.floor((azimuth / hfov + 0.5) * cols))
+        row = int(np.floor((elevation / vfov + 0.5) * rows))
+        cell[r] = min(max(row, 0), rows - 1) * cols + min(max(col, 0), cols - 1)
+    return cell
+
+
+@_jit
+def unit_rows(v):
+    """``registration.unit_rows``: each row of ``v`` (n, 3) over its norm, at least 1e-9
+    (the norm as numpy sums it)."""
+    out = np.empty_like(v)
+    for r in range(v.shape[0]):
+        norm = max(math.sqrt(v[r, 0] * v[r, 0] + v[r, 1] * v[r, 1] + v[r, 2] * v[r, 2]), 1e-9)
+        for c in range(3):
+            out[r, c] = v[r, c] / norm
+    return out
 
 
 @_jit
@@ -633,7 +666,9 @@ def _warm_up() -> None:
     components(4, i, i + 1)
     grid_pairs(i, i, np.full(16, -1, dtype=np.int64), np.array([1, 4], dtype=np.int64))
     in_view(p, 2.0, 1.0, 1.0)
-    close_pairs(p, 1.5)
+    joined_pairs(p, np.ones(4), 1.5, 0.5, 1.0)
+    beam_cells(p, 3.0, 3.0, 4, 4)
+    unit_rows(p)
     plane_scatter(p, tau, w, np.empty((4, 3)))
     plane_irls(p, tau, 0.05, 10, 1e-4, 1.345, 1.4826)
     huber_weights(np.ones(4), 0.05, 1.345, 1.4826, w)

@@ -113,6 +113,17 @@ class VelocityFit:
     normals: FloatArray
 
 
+def unit_rows(v: FloatArray, compiled: bool = True) -> FloatArray:
+    """(n, 3) the rows of ``v`` over their norms, at least 1e-9 (a zero row stays zero).
+    ``compiled``: in one numba call (``_kernels.unit_rows``: the same arithmetic), else
+    numpy's."""
+    if not compiled:
+        return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    return _kernels.unit_rows(np.ascontiguousarray(v, dtype=np.float64))
+
+
 def surface_normals(
     points: FloatArray, cloud: FloatArray, radius: FloatArray
 ) -> tuple[FloatArray, np.ndarray]:
@@ -267,7 +278,7 @@ def point_to_point(
         model="point-to-point",
         scale=scale,
         points=int(ok.sum()),
-        normals=view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9),
+        normals=unit_rows(view),
     )
 
 
@@ -619,7 +630,7 @@ def _cylinder(
         model="cylinder",
         scale=scale,
         points=len(p),
-        normals=nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9),
+        normals=unit_rows(nrm),
     )
 
 
@@ -643,7 +654,7 @@ def _sphere(
         model="sphere",
         scale=scale,
         points=len(p),
-        normals=d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9),
+        normals=unit_rows(d),
     )
 
 

@@ -160,23 +160,31 @@ def euclidean_clusters(
     oi, oj = oblique_pairs(points, sensor, ranges, ray_spacing, beams)
     if n > EXACT_MAX_POINTS:
         return _dense_clusters(points, ranges, ray_spacing, oi, oj)
-    i, j = _close_pairs(points, float(cluster_distance(ranges.max(), ray_spacing)))
-    limit = cluster_distance((ranges[i] + ranges[j]) / 2.0, ray_spacing)
-    keep = np.linalg.norm(points[i] - points[j], axis=1) <= limit
-    i, j = np.concatenate([i[keep], oi]), np.concatenate([j[keep], oj])
+    i, j = _joined_pairs(points, ranges, ray_spacing)
+    i, j = np.concatenate([i, oi]), np.concatenate([j, oj])
     return _components(n, i, j)
 
 
-def _close_pairs(points: FloatArray, radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """(i, j), i < j: the pairs of points within ``radius`` [m]; up to ``BRUTE_FORCE_POINTS``
-    points by brute force in numba (``_kernels.close_pairs``, no tree to build), in
-    another order than the k-D tree's (the components do not depend on it)."""
-    if len(points) > BRUTE_FORCE_POINTS:
-        pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
-        return pairs[:, 0], pairs[:, 1]
-    from evade3d.perception import _kernels  # numba: imported on first use only
+def _joined_pairs(
+    points: FloatArray, ranges: FloatArray, ray_spacing: float, compiled: bool = True
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(i, j), i < j: the pairs of points within their clustering distance d_ij (module
+    doc), ``ranges`` (n,) m from the sensor; up to ``BRUTE_FORCE_POINTS`` points (if
+    ``compiled``) by brute force in numba (``_kernels.joined_pairs``: the same test, no
+    tree to build), in another order than the k-D tree's (the components do not depend
+    on it)."""
+    radius = float(cluster_distance(ranges.max(), ray_spacing))
+    if compiled and len(points) <= BRUTE_FORCE_POINTS:
+        from evade3d.perception import _kernels  # numba: imported on first use only
 
-    return _kernels.close_pairs(np.ascontiguousarray(points), radius)
+        factor = CLUSTER_FACTOR * ray_spacing  # as cluster_distance multiplies
+        pts = np.ascontiguousarray(points)
+        return _kernels.joined_pairs(pts, ranges, radius, factor, CLUSTER_FLOOR)
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    limit = cluster_distance((ranges[i] + ranges[j]) / 2.0, ray_spacing)
+    keep = np.linalg.norm(points[i] - points[j], axis=1) <= limit
+    return i[keep], j[keep]
 
 
 def oblique_pairs(
@@ -239,15 +247,27 @@ class BeamGrid:
 
     @classmethod
     def of_points(
-        cls, config: SonarConfig, points: FloatArray, sensor: FloatArray, psi: float, theta: float
+        cls,
+        config: SonarConfig,
+        points: FloatArray,
+        sensor: FloatArray,
+        psi: float,
+        theta: float,
+        compiled: bool = True,
     ) -> BeamGrid:
         """The beam bin each point's direction falls in, body frame of yaw ψ and pitch θ
         [rad] (``Sonar.in_field_of_view``'s angles); directions outside the field of view
-        take the outermost bin."""
+        take the outermost bin. ``compiled``: the angles and bins in one numba call
+        (``_kernels.beam_cells``: the same arithmetic), else in numpy."""
         body = (points - sensor) @ body_rotation(psi, theta)
+        rows, cols = config.vertical_rays, config.horizontal_rays
+        if compiled:
+            from evade3d.perception import _kernels  # numba: imported on first use only
+
+            hfov, vfov = config.horizontal_fov, config.vertical_fov
+            return cls(rows, cols, _kernels.beam_cells(body, hfov, vfov, rows, cols))
         azimuth = np.arctan2(body[:, 1], body[:, 0])
         elevation = np.arctan2(-body[:, 2], np.hypot(body[:, 0], body[:, 1]))
-        rows, cols = config.vertical_rays, config.horizontal_rays
         col = np.floor((azimuth / config.horizontal_fov + 0.5) * cols).astype(np.int64)
         row = np.floor((elevation / config.vertical_fov + 0.5) * rows).astype(np.int64)
         cell = np.clip(row, 0, rows - 1) * cols + np.clip(col, 0, cols - 1)

@@ -38,6 +38,7 @@ import numpy as np
 from evade3d.config import ControllerConfig, SonarConfig
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
+from evade3d.perception.registration import unit_rows
 from evade3d.perception.segmentation import BeamGrid, body_rotation, euclidean_clusters
 from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest
 from evade3d.sonar import Sonar
@@ -60,8 +61,7 @@ def _normals_at(cloud: Cloud, points: FloatArray) -> FloatArray:
     if len(cloud.points) == len(points):
         return cloud.surface_normals()
     if cloud.normals is None:
-        view = points - cloud.sensor
-        return view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+        return unit_rows(points - cloud.sensor)
     if np.all(cloud.normals == cloud.normals[0]):  # one plane: every nearest has its normal
         return np.repeat(cloud.normals[:1], len(points), axis=0)
     return cloud.normals[nearest(cloud.points, points)[1]]

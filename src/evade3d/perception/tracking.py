@@ -89,6 +89,7 @@ from evade3d.perception.registration import (
     median,
     point_to_plane,
     point_to_point,
+    unit_rows,
 )
 from evade3d.perception.segmentation import OBLIQUE_MAX, cluster_distance
 
@@ -133,8 +134,7 @@ def local_normals(
     isolated hit, a sparse sonar) the view direction from ``sensor``. ``compiled``: the
     scatter and its eigen-decomposition in numba (``_kernels.planar_normals``: Jacobi
     rotations, equal to rounding; a normal's sign may differ), else numpy's."""
-    view = points - sensor
-    view = view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+    view = unit_rows(points - sensor)
     k = NORMAL_NEIGHBOURS
     if len(cluster) < k or not len(points):
         return view
@@ -181,8 +181,7 @@ class Cloud:
     def surface_normals(self) -> FloatArray:
         if self.normals is not None:
             return self.normals
-        view = self.points - self.sensor
-        return view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+        return unit_rows(self.points - self.sensor)
 
 
 @dataclass(eq=False)
