@@ -60,3 +60,20 @@ def test_compiled_update_equals_numpy():
     np.testing.assert_allclose(got.v, ref.v, rtol=0, atol=1e-12)
     np.testing.assert_allclose(got.P, ref.P, rtol=1e-9, atol=1e-15)
     assert np.allclose(ref.v, truth, atol=0.1)
+
+
+def test_compiled_std_along_equals_numpy():
+    # the filter's own covariances (C-ordered) and a Fortran-ordered one (numpy's then)
+    rng = np.random.default_rng(5)
+    kf, ref = VelocityKF(3.0, 0.05), VelocityKF(3.0, 0.05, compiled=False)
+    for _ in range(10):
+        kf.predict(1.0)
+        d = np.linalg.qr(rng.normal(size=(3, 3)))[0][:, :2]
+        kf.update(np.array([1.0, -2.0, 0.3]), d, np.array([1e-3, 1e-2]))
+        ref.P = kf.P
+        dirs = rng.normal(size=(200, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        for x in (dirs, dirs.T.copy().T, dirs[::2]):
+            np.testing.assert_array_equal(kf.std_along(x), ref.std_along(x))
+    kf.P = ref.P = np.asfortranarray(kf.P)
+    np.testing.assert_array_equal(kf.std_along(dirs), ref.std_along(dirs))

@@ -23,7 +23,8 @@ too (``four_point_samples``, ``repeated_rows``), ``moving_faces`` is the search 
 ``registration._planes``; ``ball_system`` the residuals and normal equations of
 ``registration._moving_ball``, ``ball_gauss_newton`` its Gauss–Newton loop.
 
-Velocity filter: ``velocity_update`` is ``kalman.VelocityKF.update``'s arithmetic.
+Velocity filter: ``velocity_update`` is ``kalman.VelocityKF.update``'s arithmetic,
+``std_along`` its ``std_along``.
 """
 
 from __future__ import annotations
@@ -498,6 +499,20 @@ def velocity_update(v, P, z, H, variances, prior_var, gate, restart, angle_var, 
 
 
 @_jit
+def std_along(d, P):
+    """``kalman.VelocityKF.std_along``: √max(dᵀ P d, 0) for each row d of ``d`` (n, 3),
+    summed as ``np.einsum("ni,ij,nj->n")`` sums it for a C-ordered P."""
+    out = np.empty(d.shape[0])
+    for r in range(d.shape[0]):
+        s = 0.0
+        for i in range(3):
+            for j in range(3):
+                s += d[r, i] * P[i, j] * d[r, j]
+        out[r] = math.sqrt(max(s, 0.0))
+    return out
+
+
+@_jit
 def _unobserved(P, H, R, prior_var, near_prior):
     """``kalman.VelocityKF._unobserved``: (3, m) directions left at the prior."""
     lam, vec = np.linalg.eigh(P)
@@ -683,6 +698,7 @@ def _warm_up() -> None:
     nearest(p, p, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
+    std_along(p, np.eye(3))
     ransac_inliers(p, tau, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
     ransac_plane(p, tau, np.random.default_rng(0), 2, 0.1)
     plane_args = (0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)

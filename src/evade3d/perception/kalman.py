@@ -67,7 +67,13 @@ class VelocityKF:
         np.minimum(self.P, self.prior_var, out=self.P, where=_DIAGONAL)
 
     def std_along(self, directions: FloatArray) -> FloatArray:
-        """(n,) velocity standard deviation [m/s] along (n, 3) unit directions."""
+        """(n,) velocity standard deviation [m/s] along (n, 3) unit directions; compiled:
+        ``_kernels.std_along``, the sums in einsum's order for a C-ordered P (the only
+        one the filter makes; another takes numpy's)."""
+        if self.compiled and self.P.flags.c_contiguous:
+            from evade3d.perception import _kernels  # numba: imported on first use only
+
+            return _kernels.std_along(np.ascontiguousarray(directions, dtype=float), self.P)
         q = np.einsum("ni,ij,nj->n", directions, self.P, directions)
         return np.sqrt(np.maximum(q, 0.0))
 

@@ -224,7 +224,7 @@ class Track:
         if fit is None or fit.directions.shape[1] == 0:
             return 0.0
         std = float(self.kf.std_along(fit.directions.T).max())
-        return float(np.clip(1.0 - std / math.sqrt(self.kf.prior_var), 0.0, 1.0))
+        return min(max(1.0 - std / math.sqrt(self.kf.prior_var), 0.0), 1.0)
 
 
 @dataclass(frozen=True)
