@@ -236,12 +236,13 @@ def test_velocity_error_targets_on_scenarios(name):
         assert np.median(statics) <= 0.05, statics
 
 
-def test_local_normals_compiled_equals_numpy(box):
+@pytest.mark.parametrize("n", [400, 200])  # neighbours from a k-D tree; by brute force
+def test_local_normals_compiled_equals_numpy(box, n):
     # a box's surface: its faces planar, its edges and corners not (the view direction)
     rng = np.random.default_rng(6)
-    pts = box(rng, 400, size=(8.0, 5.0, 3.0)) + rng.normal(0.0, 0.01, (400, 3))
+    pts = box(rng, n, size=(8.0, 5.0, 3.0)) + rng.normal(0.0, 0.01, (n, 3))
     sensor = np.array([30.0, -10.0, 5.0])
-    radius = np.full(400, 1.5)
+    radius = np.full(n, 1.5 * (400 / n) ** 0.5)  # as many neighbours within it
     ref = local_normals(pts, pts, sensor, radius, compiled=False)
     got = local_normals(pts, pts, sensor, radius, compiled=True)
     view = (pts - sensor) / np.linalg.norm(pts - sensor, axis=1, keepdims=True)

@@ -12,8 +12,8 @@ field-of-view test of ``tracked.FieldOfView``.
 
 Tracking: ``nearest`` is a brute-force k-nearest-neighbour query; ``planar_normals`` the
 neighbourhood scatters of ``tracking.local_normals`` and their eigen-decompositions
-(``eigh3``, Jacobi rotations); ``unit_rows`` the unit directions of
-``registration.unit_rows``.
+(``eigh3``, Jacobi rotations), ``local_normals`` both at once; ``unit_rows`` the unit
+directions of ``registration.unit_rows``.
 
 Registration: ``plane_scatter`` and ``huber_weights`` are the sums of one IRLS step of a
 moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
@@ -578,6 +578,16 @@ def planar_normals(cloud, neighbours, rows, normals, planar_ratio, linear_ratio)
 
 
 @_jit
+def local_normals(cloud, points, radius, k, normals, planar_ratio, linear_ratio):
+    """``tracking.local_normals``' steps by brute force: the ``k`` nearest points of
+    ``cloud`` to each of ``points`` (``nearest``), and where all are within ``radius``
+    (n,) ``planar_normals`` into ``normals``."""
+    d, j = nearest(cloud, points, k)
+    rows = np.flatnonzero(d[:, k - 1] <= radius)
+    planar_normals(cloud, j[rows], rows, normals, planar_ratio, linear_ratio)
+
+
+@_jit
 def nearest(ref, query, k):
     """The ``k`` nearest rows of ``ref`` (m, 3) to each row of ``query`` (n, 3) by brute
     force: distances (n, k) ascending, as ``scipy.spatial.cKDTree`` sums them, and their
@@ -697,6 +707,7 @@ def _warm_up() -> None:
     H = np.array([[0.0, 1.0, 0.0]])
     nearest(p, p, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
+    local_normals(p, p, np.ones(4), 2, np.zeros((4, 3)), 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
     std_along(p, np.eye(3))
     ransac_inliers(p, tau, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)

@@ -133,10 +133,18 @@ def local_normals(
     (``registration.PLANAR_RATIO``, ``LINEAR_RATIO``); elsewhere (a column of beams, an
     isolated hit, a sparse sonar) the view direction from ``sensor``. ``compiled``: the
     scatter and its eigen-decomposition in numba (``_kernels.planar_normals``: Jacobi
-    rotations, equal to rounding; a normal's sign may differ), else numpy's."""
+    rotations, equal to rounding; a normal's sign may differ), else numpy's; up to
+    ``BRUTE_FORCE_PAIRS`` point pairs with the neighbours in the same call
+    (``_kernels.local_normals``)."""
     view = unit_rows(points - sensor)
     k = NORMAL_NEIGHBOURS
     if len(cluster) < k or not len(points):
+        return view
+    if compiled and len(cluster) * len(points) <= BRUTE_FORCE_PAIRS:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        ref, query = np.ascontiguousarray(cluster), np.ascontiguousarray(points)
+        _kernels.local_normals(ref, query, radius, k, view, PLANAR_RATIO, LINEAR_RATIO)
         return view
     d, j = nearest(cluster, points, k)
     full = d[:, -1] <= radius
@@ -165,18 +173,27 @@ def thin(idx: np.ndarray, cap: int = MAX_TRACK_POINTS) -> np.ndarray:
     return idx[np.sort(pick)]
 
 
+def pieces(a: np.ndarray, sizes: list[int]) -> list[np.ndarray]:
+    """``a`` cut into consecutive views of ``sizes`` rows (``np.split`` at their ends,
+    without its overhead)."""
+    ends = np.cumsum(sizes).tolist()
+    return [a[end - size : end] for size, end in zip(sizes, ends, strict=True)]
+
+
 @dataclass(eq=False)
 class Cloud:
     """One ping's points of a track, inertial frame, the time seen and the sensor position;
     ``normals`` (n, 3) from the velocity fit of that ping, else from the ping's own
     local geometry (``local_normals``), else the view directions;
-    ``pose`` the sensor's (yaw, pitch) [rad] at that ping, when known."""
+    ``pose`` the sensor's (yaw, pitch) [rad] at that ping, when known; ``radius`` (n,) m
+    the joining distance of its points' neighbourhoods (``Tracker._cloud``)."""
 
     time: float
     points: FloatArray  # (n, 3)
     sensor: FloatArray  # (3,)
     normals: FloatArray | None = None
     pose: tuple[float, float] | None = None
+    radius: FloatArray | None = None
 
     def surface_normals(self) -> FloatArray:
         if self.normals is not None:
@@ -282,8 +299,7 @@ class Tracker:
             tr.kf.predict(time - tr.time)
             tr.time = time
         order = np.argsort(labels, kind="stable")
-        # no points: no cluster (np.split of an empty array gives one empty piece)
-        clusters = np.split(order, np.cumsum(np.bincount(labels, minlength=k))[:-1]) if k else []
+        clusters = pieces(order, np.bincount(labels, minlength=k).tolist())
         ping = _Ping(time, sensor, pose, points, np.linalg.norm(points - sensor, axis=1))
         cost, gate, same = self._costs(ping, clusters)
         members: dict[int, list[int]] = {}
@@ -394,8 +410,9 @@ class Tracker:
         fov, n = self.field_of_view, len(self.tracks)
         if fov is None or ping.pose is None or not wanted:
             return [None] * n, [None] * n
-        ends = np.cumsum([len(x) for x in moved])[:-1]
-        in_now = np.split(fov(ping.sensor, *ping.pose, np.concatenate(moved)), ends)
+        in_now = pieces(
+            fov(ping.sensor, *ping.pose, np.concatenate(moved)), [len(x) for x in moved]
+        )
         in_then: list[np.ndarray | None] = [None] * n
         last_seen: dict[float, list[int]] = {}
         for c, tr in enumerate(self.tracks):
@@ -420,7 +437,7 @@ class Tracker:
         kept = thin(idx)
         radius = np.maximum(cluster_distance(ranges[kept], self.config.ray_spacing), OBLIQUE_MAX)
         normals = local_normals(points[kept], points[idx], sensor, radius)
-        return Cloud(time, points[kept], sensor, normals=normals, pose=pose)
+        return Cloud(time, points[kept], sensor, normals=normals, pose=pose, radius=radius)
 
     def _update(self, tr: Track, cloud: Cloud, ranges: FloatArray) -> None:
         cfg = self.config
@@ -461,14 +478,11 @@ class Tracker:
         sizes = [len(cloud.points) for cloud in history]
         points = np.concatenate([cloud.points for cloud in history])
         ages = np.repeat([newest.time - cloud.time for cloud in history], sizes)
-        sensors = np.repeat([cloud.sensor for cloud in history], sizes, axis=0)
-        ranges = np.linalg.norm(points - sensors, axis=1)
-        radius = np.maximum(cluster_distance(ranges, self.config.ray_spacing), OBLIQUE_MAX)
         d, j = nearest(newest.points, points + fit.velocity * ages[:, None])  # moved on
-        near = d <= radius
+        near = d <= np.concatenate([cloud.radius for cloud in history])  # all from _cloud
         normals = np.concatenate([cloud.surface_normals() for cloud in history])
         normals[near] = fit.normals[j[near]]
-        for cloud, own in zip(history, np.split(normals, np.cumsum(sizes)[:-1]), strict=True):
+        for cloud, own in zip(history, pieces(normals, sizes), strict=True):
             cloud.normals = own
 
     def _space_out(self, tr: Track) -> None:
