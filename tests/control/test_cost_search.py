@@ -8,6 +8,7 @@ from evade3d.control.controller import Evader
 from evade3d.control.cost_search import CostSearch, CostWeights, conflict_times, representatives
 from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.control.safety import LemmaChecker
+from evade3d.geometry import yaw_pitch
 
 from ..situations import make_situation
 
@@ -125,6 +126,25 @@ def test_side_hysteresis_keeps_the_chosen_side():
     mirrored[:, 0] *= -1
     again = method(situation(np.array([0.0, 6.0, 0.0]), mirrored, np.zeros(3)))
     assert again.details["side"] == side
+
+
+@pytest.mark.parametrize("reversal", [0.0, CostWeights().reversal])
+def test_turn_hysteresis_keeps_turning_the_same_way(reversal):
+    # the side term off: only the reversal term remembers; the obstacle mirrored between
+    # the two steps, so that without memory the second turn is the mirror of the first
+    rng = np.random.default_rng(3)
+    pts = Q + [0.0, 80.0, 0.0] + rng.normal(size=(60, 3)) * [8.0, 1.0, 8.0]
+    mirrored = pts * [-1.0, 1.0, 1.0] + [2.0 * Q[0], 0.0, 0.0]
+    v = np.array([0.0, 6.0, 0.0])
+    psi = yaw_pitch(v)[0]
+    method = CostSearch(CostWeights(side=0.0, reversal=reversal))
+    first = yaw_pitch(method(situation(v, pts, np.zeros(3))).command)[0] - psi
+    second = yaw_pitch(method(situation(v, mirrored, np.zeros(3))).command)[0] - psi
+    assert abs(first) > 0.05 and abs(second) > 0.05
+    if reversal:
+        assert np.sign(second) == np.sign(first)
+    else:
+        assert second == pytest.approx(-first)
 
 
 def test_evader_with_evade3d_method_keeps_limits_and_explains():

@@ -27,6 +27,14 @@ Cost terms (weights in :class:`CostWeights`):
   port turn (head-on and crossing traffic is passed by turning starboard);
 - ``depth``: moving away from the designated depth (Sec. 5.3), when one is set;
 - ``side``: passing on the other side than at the previous avoiding step (hysteresis);
+- ``reversal``: turning the other way than at the previous avoiding step (hysteresis on
+  the turn: without it the choice alternated between one grid step right and one left
+  from step to step, where the best heading lay between two); its weight is the turn
+  term's, a reversal costing one more turn at the limit. Measured, paired with and
+  without it (sweep seed 0): side flips 9.4 -> 2.3 % of avoiding steps over 1,000
+  episodes per moving class, 12.5 -> 5.3 % with the dense sonar (200 per class), 15.1
+  -> 7.9 % in ``gap``; collisions 4 -> 6 in 5,000, 8 -> 5 in 1,000 dense, 0 -> 0 in
+  400 ``static-field`` and ``gap``; gap timeouts 7 -> 6 of 200;
 - ``pace``: 1 − s/s_max, the candidate's speed s: where no candidate gains on the goal
   (along a wall between the vehicle and the goal), progress alone prefers the slowest,
   which regresses least, and the vehicle crawls along the wall at min_speed until the
@@ -87,6 +95,7 @@ class CostWeights:
     depth: float = 0.2
     side: float = 0.3
     pace: float = 0.2
+    reversal: float = 0.1
 
 
 def conflict_times(
@@ -195,9 +204,11 @@ class CostSearch:
         self._weighted = tuple(asdict(self.weights).items())  # (term, weight), J's order
         self.max_representatives = max_representatives
         self._side = 0  # +1 starboard, −1 port, 0 none
+        self._turn = 0  # sign of the last avoiding step's yaw offset: +1 right, −1 left
 
     def reset(self) -> None:
         self._side = 0
+        self._turn = 0
 
     def candidates(self, s: Situation) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(velocities, yaw offsets, pitch offsets): the goal command first, then the
@@ -308,8 +319,11 @@ class CostSearch:
         side = int(terms["_side"][best])
         if branch == "goal":
             self._side = 0  # not avoiding: forget the side
-        elif side != 0:
-            self._side = side  # avoiding: keep passing on this side
+            self._turn = 0
+        else:
+            if side != 0:
+                self._side = side  # avoiding: keep passing on this side
+            self._turn = int(np.sign(np.round(yaw_off[best], 6)))  # 0 holds the heading
 
         def explain(i: int) -> dict:
             return {
@@ -438,6 +452,12 @@ class CostSearch:
         starboard = np.clip(yaw_off / (0.5 * s.turn_limit), -1.0, 1.0)
         terms["colregs"] = (
             0.5 * (1.0 - starboard) if moving and goal_conflicts else np.zeros(len(vel))
+        )
+        turn_sign = np.sign(np.round(yaw_off, 6))
+        terms["reversal"] = (
+            ((turn_sign != 0) & (turn_sign != self._turn)).astype(float)
+            if self._turn
+            else np.zeros(len(vel))
         )
         if s.designated_depth is not None:
             z0 = s.position[2]
