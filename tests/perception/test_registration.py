@@ -10,6 +10,8 @@ from evade3d.perception.registration import (
     _plane_irls,
     _planes,
     _ransac_plane,
+    median,
+    row_norms,
     unit_rows,
 )
 
@@ -30,12 +32,22 @@ def _moving_wall(rng, pings=5, per_ping=80):
     return p - p.mean(axis=0), tau
 
 
-def test_unit_rows_compiled_equals_numpy():
+def test_row_norms_and_unit_rows_compiled_equal_numpy():
     rng = np.random.default_rng(9)
     v = rng.normal(0.0, 1.0, (500, 3)) * rng.uniform(1e-12, 1e3, (500, 1))
     v[:3] = 0.0  # zero rows stay zero
-    np.testing.assert_array_equal(unit_rows(v), unit_rows(v, compiled=False))
-    np.testing.assert_array_equal(unit_rows(v[:, [2, 0, 1]]), unit_rows(v[:, [2, 0, 1]], False))
+    for x in (v, v[:, [2, 0, 1]], v[::3], v[:, :2]):  # other orders and layouts, a plane
+        np.testing.assert_array_equal(row_norms(x), row_norms(x, compiled=False))
+    for x in (v, v[:, [2, 0, 1]], v[::3]):
+        np.testing.assert_array_equal(unit_rows(x), unit_rows(x, compiled=False))
+
+
+def test_median_compiled_equals_numpy():
+    rng = np.random.default_rng(10)
+    for n in (1, 2, 7, 40, 41):  # odd and even
+        e = rng.normal(0.0, 1.0, n)
+        assert median(e) == median(e, compiled=False) == np.median(e)
+        assert median(e[::-1]) == median(e[::-1], compiled=False)
 
 
 def test_plane_irls_compiled_equals_numpy():

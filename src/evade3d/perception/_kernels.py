@@ -12,16 +12,17 @@ field-of-view test of ``tracked.FieldOfView``.
 
 Tracking: ``nearest`` is a brute-force k-nearest-neighbour query; ``planar_normals`` the
 neighbourhood scatters of ``tracking.local_normals`` and their eigen-decompositions
-(``eigh3``, Jacobi rotations), ``local_normals`` both at once; ``unit_rows`` the unit
-directions of ``registration.unit_rows``.
+(``eigh3``, Jacobi rotations), ``local_normals`` both at once; ``row_norms`` and ``unit_rows``
+the norms and unit directions of ``registration``'s.
 
 Registration: ``plane_scatter`` and ``huber_weights`` are the sums of one IRLS step of a
 moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
-``registration._moving_plane`` (with ``residual_scale``); ``ransac_inliers`` scores the
-four-point hypotheses of ``registration._ransac_plane``, ``ransac_plane`` draws them
-too (``four_point_samples``, ``repeated_rows``), ``moving_faces`` is the search of
-``registration._planes``; ``ball_system`` the residuals and normal equations of
-``registration._moving_ball``, ``ball_gauss_newton`` its Gauss–Newton loop.
+``registration._moving_plane`` (with ``residual_scale``); ``median`` is
+``registration.median``; ``ransac_inliers`` scores the four-point hypotheses of
+``registration._ransac_plane``, ``ransac_plane`` draws them too (``four_point_samples``,
+``repeated_rows``), ``moving_faces`` is the search of ``registration._planes``;
+``ball_system`` the residuals and normal equations of ``registration._moving_ball``,
+``ball_gauss_newton`` its Gauss–Newton loop.
 
 Velocity filter: ``velocity_update`` is ``kalman.VelocityKF.update``'s arithmetic,
 ``std_along`` its ``std_along``.
@@ -151,6 +152,19 @@ def beam_cells(body, hfov, vfov, rows, cols):
 
 
 @_jit
+def row_norms(v):
+    """``registration.row_norms``: the norm of each row of ``v`` (n, k), its squares
+    summed in order as numpy sums them."""
+    out = np.empty(v.shape[0])
+    for r in range(v.shape[0]):
+        s = 0.0
+        for c in range(v.shape[1]):
+            s += v[r, c] * v[r, c]
+        out[r] = math.sqrt(s)
+    return out
+
+
+@_jit
 def unit_rows(v):
     """``registration.unit_rows``: each row of ``v`` (n, 3) over its norm, at least 1e-9
     (the norm as numpy sums it)."""
@@ -262,6 +276,13 @@ def plane_irls(p, tau, noise, iterations, tolerance, huber_k, mad_to_sigma):
         if huber_weights(e, noise, huber_k, mad_to_sigma, w) < tolerance:
             break  # the next iteration would repeat this one
     return a, b, lam, vec, e, w
+
+
+@_jit
+def median(e):
+    """``registration.median`` of a 1-D array: numba's ``np.median`` (its middle order
+    statistic, or the two middle ones' sum over 2)."""
+    return float(np.median(e))
 
 
 @_jit
@@ -694,6 +715,8 @@ def _warm_up() -> None:
     joined_pairs(p, np.ones(4), 1.5, 0.5, 1.0)
     beam_cells(p, 3.0, 3.0, 4, 4)
     unit_rows(p)
+    row_norms(p)
+    row_norms(np.ascontiguousarray(p[:, :2]))
     plane_scatter(p, tau, w, np.empty((4, 3)))
     plane_irls(p, tau, 0.05, 10, 1e-4, 1.345, 1.4826)
     huber_weights(np.ones(4), 0.05, 1.345, 1.4826, w)
@@ -704,6 +727,7 @@ def _warm_up() -> None:
         ball_gauss_newton(q, tau, np.ones(2 * k + 1), 0.05, 10, 1.345, 1.4826, 1e10)
     moving_plane(p, tau, 0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
     residual_scale(np.ones(4), 0.05, 1.4826, 1.645)
+    median(np.ones(4))
     H = np.array([[0.0, 1.0, 0.0]])
     nearest(p, p, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)

@@ -113,6 +113,16 @@ class VelocityFit:
     normals: FloatArray
 
 
+def row_norms(v: FloatArray, compiled: bool = True) -> FloatArray:
+    """(n,) the Euclidean norm of each row of ``v`` (n, k). ``compiled``: in one numba
+    call (``_kernels.row_norms``: numpy's sums), else ``np.linalg.norm(v, axis=1)``."""
+    if not compiled:
+        return np.linalg.norm(v, axis=1)
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    return _kernels.row_norms(np.ascontiguousarray(v, dtype=np.float64))
+
+
 def unit_rows(v: FloatArray, compiled: bool = True) -> FloatArray:
     """(n, 3) the rows of ``v`` over their norms, at least 1e-9 (a zero row stays zero).
     ``compiled``: in one numba call (``_kernels.unit_rows``: the same arithmetic), else
@@ -167,7 +177,7 @@ def fit_surface(
         return None
     pts = np.concatenate(clouds)
     tau = np.repeat(np.subtract(times, times[-1]), [len(c) for c in clouds])
-    centre = pts.mean(axis=0)
+    centre = pts.sum(axis=0) / len(pts)  # pts.mean(axis=0), without its overhead
     p = pts - centre
     newest = p[len(pts) - len(clouds[-1]) :]
     bound = FIT_SIGMAS * noise + FIT_SLACK
@@ -419,7 +429,7 @@ def _plane(
         model="plane",
         scale=pl.scale,
         points=len(p),
-        normals=np.broadcast_to(n, newest.shape).copy(),
+        normals=np.repeat(n[None, :], len(newest), axis=0),
     )
 
 
@@ -582,7 +592,7 @@ def _moving_ball(
     ``ball_system``: equal to rounding), else numpy's."""
     k = len(c0)
     x = np.concatenate([c0, v0, [0.0]])
-    x[-1] = float(np.median(np.linalg.norm(q - c0 - v0 * tau[:, None], axis=1)))
+    x[-1] = median(row_norms(q - c0 - v0 * tau[:, None]))
 
     def system(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         d = q - x[:k] - x[k : 2 * k] * tau[:, None]
@@ -737,8 +747,14 @@ def _condition(H: FloatArray) -> float:
     return float(lam.max() / lam.min()) if lam.min() > 0.0 else math.inf
 
 
-def median(e: FloatArray) -> float:
-    """``np.median`` of a 1-D array, by partition (a tenth of its overhead on small ones)."""
+def median(e: FloatArray, compiled: bool = True) -> float:
+    """``np.median`` of a 1-D array, by partition (a tenth of its overhead on small ones).
+    ``compiled``: numba's (``_kernels.median``: the same order statistics, the two middle
+    ones' mean as half their sum), else numpy's partition."""
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        return _kernels.median(np.ascontiguousarray(e, dtype=np.float64))
     m = len(e)
     h = m // 2
     if m % 2:

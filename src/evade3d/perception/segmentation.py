@@ -71,6 +71,7 @@ from scipy.spatial import cKDTree
 from evade3d.config import SonarConfig
 from evade3d.geometry import rot_yaw_pitch
 from evade3d.perception._validate import FloatArray
+from evade3d.perception.registration import row_norms
 
 CLUSTER_FACTOR = 1.5  # beam spacings: 1 / cos(48°)
 CLUSTER_FLOOR = 1.0  # m
@@ -156,7 +157,7 @@ def euclidean_clusters(
     n = len(points)
     if n == 0:
         return np.empty(0, dtype=np.int64), 0
-    ranges = np.linalg.norm(points - sensor, axis=1)
+    ranges = row_norms(points - sensor)
     oi, oj = oblique_pairs(points, sensor, ranges, ray_spacing, beams)
     if n > EXACT_MAX_POINTS:
         return _dense_clusters(points, ranges, ray_spacing, oi, oj)

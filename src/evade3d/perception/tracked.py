@@ -38,7 +38,7 @@ import numpy as np
 from evade3d.config import ControllerConfig, SonarConfig
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
-from evade3d.perception.registration import unit_rows
+from evade3d.perception.registration import row_norms, unit_rows
 from evade3d.perception.segmentation import BeamGrid, body_rotation, euclidean_clusters
 from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest
 from evade3d.sonar import Sonar
@@ -162,7 +162,7 @@ class TrackedPerception:
         )
         widen[n:] += mem_reach
         low = int(np.count_nonzero(widen > LOW_CONFIDENCE_WIDENING))
-        summary = vel[np.argmin(np.linalg.norm(points - position, axis=1))] if n else np.zeros(3)
+        summary = vel[np.argmin(row_norms(points - position))] if n else np.zeros(3)
         status = f"tracked: {len(tracks)} tracks, {len(mem_pts)} remembered, {low} widened"
         details = {
             "tracks": len(tracks),
@@ -236,7 +236,7 @@ class TrackedPerception:
         else:
             p, v, w = np.empty((0, 3)), np.empty((0, 3)), np.empty(0)
         age = 0.0 if self._last_time is None else float(time) - self._last_time
-        summary = v[np.argmin(np.linalg.norm(p - position, axis=1))] if len(p) else np.zeros(3)
+        summary = v[np.argmin(row_norms(p - position))] if len(p) else np.zeros(3)
         return Perceived(
             points=p,
             velocities=v,

@@ -89,6 +89,7 @@ from evade3d.perception.registration import (
     median,
     point_to_plane,
     point_to_point,
+    row_norms,
     unit_rows,
 )
 from evade3d.perception.segmentation import OBLIQUE_MAX, cluster_distance
@@ -300,7 +301,7 @@ class Tracker:
             tr.time = time
         order = np.argsort(labels, kind="stable")
         clusters = pieces(order, np.bincount(labels, minlength=k).tolist())
-        ping = _Ping(time, sensor, pose, points, np.linalg.norm(points - sensor, axis=1))
+        ping = _Ping(time, sensor, pose, points, row_norms(points - sensor))
         cost, gate, same = self._costs(ping, clusters)
         members: dict[int, list[int]] = {}
         if cost.size:
@@ -452,7 +453,7 @@ class Tracker:
         if fit is None or fit.scale > FIT_SIGMAS * cfg.noise + FIT_SLACK:
             return  # no estimate, or one whose residuals say it does not explain the cloud
         along = np.abs(fit.directions.T @ fit.velocity) - GATE_SIGMAS * np.sqrt(fit.variances)
-        if np.any(along > cfg.max_speed):
+        if (along > cfg.max_speed).any():
             return  # faster than any obstacle can move: the fit, not the obstacle, is wrong
         tr.last_fit = fit
         tr.clouds[-1].normals = fit.normals
