@@ -392,23 +392,22 @@ _LAPLACE = np.array(
 @_jit
 def _minor4(m, skip):
     """Determinant of the (4, 5) matrix ``m`` without its column ``skip``."""
-    col = np.empty(4, dtype=np.int64)
-    k = 0
-    for j in range(5):
-        if j != skip:
-            col[k] = j
-            k += 1
     det = 0.0
     for t in range(6):
-        a, b, c, d = (
-            col[_LAPLACE[t, 0]],
-            col[_LAPLACE[t, 1]],
-            col[_LAPLACE[t, 2]],
-            col[_LAPLACE[t, 3]],
-        )
+        a, b, c, d = _LAPLACE[t, 0], _LAPLACE[t, 1], _LAPLACE[t, 2], _LAPLACE[t, 3]
+        a, b, c, d = a + (a >= skip), b + (b >= skip), c + (c >= skip), d + (d >= skip)
         top = m[0, a] * m[1, b] - m[0, b] * m[1, a]
         det += _LAPLACE[t, 4] * top * (m[2, c] * m[3, d] - m[2, d] * m[3, c])
     return det
+
+
+@_jit
+def _sum_squares(a):
+    """``np.sum(a * a)`` (its order: C order from 0), without the temporary array."""
+    s = 0.0
+    for v in a.flat:
+        s += v * v
+    return s
 
 
 @_jit
@@ -477,10 +476,10 @@ def ransac_inliers(p, tau, picks, bound):
     for s in range(picks.shape[0]):
         for r in range(4):
             rows[r] = cols[:, picks[s, r]]
-        frob = np.sum(rows * rows)
+        frob = _sum_squares(rows)
         for j in range(5):
             x[j] = (1.0 - 2.0 * (j % 2)) * _minor4(rows, j)
-        size = math.sqrt(np.sum(x * x))
+        size = math.sqrt(_sum_squares(x))
         normal = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
         if size <= 1e-9 * frob * frob or normal <= 1e-6 * size:
             continue
@@ -695,7 +694,7 @@ def ball_gauss_newton(q, tau, x, noise, iterations, huber_k, mad_to_sigma, max_c
             return False, x, e, H
         step = np.linalg.solve(H, g)
         x = x - step
-        if math.sqrt(np.sum(step * step)) < 1e-6:
+        if math.sqrt(_sum_squares(step)) < 1e-6:
             break
     e, H, g = ball_system(q, tau, x, noise, huber_k, mad_to_sigma)
     return _condition(H) <= max_condition, x, e, H
