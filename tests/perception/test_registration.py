@@ -10,6 +10,7 @@ from evade3d.perception.registration import (
     _plane_irls,
     _planes,
     _ransac_plane,
+    _scale,
     median,
     row_norms,
     unit_rows,
@@ -42,12 +43,15 @@ def test_row_norms_and_unit_rows_compiled_equal_numpy():
         np.testing.assert_array_equal(unit_rows(x), unit_rows(x, compiled=False))
 
 
-def test_median_compiled_equals_numpy():
+def test_median_and_scale_compiled_equal_numpy():
     rng = np.random.default_rng(10)
     for n in (1, 2, 7, 40, 41):  # odd and even
         e = rng.normal(0.0, 1.0, n)
         assert median(e) == median(e, compiled=False) == np.median(e)
         assert median(e[::-1]) == median(e[::-1], compiled=False)
+        for noise in (0.01, 10.0):  # the scale from the residuals; the noise
+            assert _scale(np.abs(e), noise) == _scale(np.abs(e), noise, compiled=False)
+    assert _scale(np.empty(0), 0.05) == _scale(np.empty(0), 0.05, compiled=False) == np.inf
 
 
 def test_plane_irls_compiled_equals_numpy():

@@ -362,7 +362,7 @@ def _moving_plane(
     H = (J * w[:, None]).T @ J
     if _condition(H) > MAX_CONDITION:
         return None
-    scale = _scale(np.abs(e), noise)
+    scale = _scale(np.abs(e), noise, compiled=False)
     cov = scale**2 * np.linalg.inv(H)
     var_u = float(cov[2, 2] + (cov[0, 0] + cov[1, 1]) * speed**2)
     return _MovingPlane(n, float(a @ n), float(b @ n), scale, var_u, len(times))
@@ -777,10 +777,16 @@ def _huber(e: FloatArray, noise: float) -> FloatArray:
     return delta / np.maximum(e, delta)
 
 
-def _scale(e: FloatArray, noise: float) -> float:
+def _scale(e: FloatArray, noise: float, compiled: bool = True) -> float:
     """Residual scale σ: the larger of 1.4826·median|e| and p90|e| / 1.645 (both σ under
     Gaussian noise), at least the sensor noise. The p90 term keeps a model from being
-    accepted when a large minority of points (a second face of a box) does not fit it."""
+    accepted when a large minority of points (a second face of a box) does not fit it.
+    ``compiled``: ``_kernels.residual_scale`` (the same order statistics), else numpy."""
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        e = np.ascontiguousarray(e, dtype=np.float64)
+        return _kernels.residual_scale(e, noise, MAD_TO_SIGMA, P90_TO_SIGMA)
     if not len(e):
         return math.inf
     s = max(MAD_TO_SIGMA * median(e), _quantile(e, 0.9) / P90_TO_SIGMA)

@@ -40,7 +40,7 @@ from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
 from evade3d.perception.registration import row_norms, unit_rows
 from evade3d.perception.segmentation import BeamGrid, body_rotation, euclidean_clusters
-from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest
+from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest, pieces
 from evade3d.sonar import Sonar
 
 WIDEN_SIGMAS = 2.0
@@ -270,14 +270,10 @@ class TrackedPerception:
         vel = np.repeat([tr.velocity for tr, _ in past], sizes, axis=0)
         world = np.concatenate([c.points for c in clouds]) + vel * age[:, None]  # Track.now
         out = ~self.in_field_of_view(position, psi, theta, world)  # one test per ping
-        normals = np.concatenate([c.surface_normals() for c in clouds])
-        ends = np.cumsum(sizes)
+        normals = pieces(np.concatenate([c.surface_normals() for c in clouds]), sizes)
         s_n = np.concatenate(
-            [
-                tr.kf.std_along(normals[a:b][out[a:b]])
-                for (tr, _), a, b in zip(past, ends - sizes, ends, strict=True)
-            ]
-        )
+            [tr.kf.std_along(n) for (tr, _), n in zip(past, normals, strict=True)]
+        )[out]
         p, v, a = world[out], vel[out], age[out]
         reach = np.minimum(WIDEN_SIGMAS * s_n, self.config.max_obstacle_speed) * a
         keep = _first_per_voxel(p, MEMORY_VOXEL)
