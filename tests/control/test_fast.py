@@ -353,3 +353,18 @@ def test_compiled_cell_bounds_are_numpys_to_rounding():
         strict=True,
     ):
         np.testing.assert_allclose(ours, numpys, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("distinct", [5, 500])
+def test_compiled_velocity_groups_are_numpys_renumbered(distinct):
+    from evade3d.control.fast import _velocity_groups
+
+    rng = np.random.default_rng(distinct)
+    v = rng.normal(size=(distinct, 3))[rng.integers(0, distinct, size=4_000)] * 3.0
+    ours, our_v = _velocity_groups(v, compiled=True)
+    theirs, their_v = _velocity_groups(v)
+    assert len(our_v) == len(their_v)
+    # the same partition: a one-to-one map between the labels, and the same velocities
+    pairs = np.unique(np.column_stack([ours, theirs]), axis=0)
+    assert len(pairs) == len(our_v)
+    np.testing.assert_array_equal(our_v[pairs[:, 0]], their_v[pairs[:, 1]])

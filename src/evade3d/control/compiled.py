@@ -45,14 +45,12 @@ class CompiledChecker(FastChecker):
 
     def _octree(self) -> _Octree:
         if self._tree is None:
-            from evade3d.control import _kernels  # numba: imported on first use only
-
             self._tree = _Octree.build(
                 self.points - self.position,
                 self.point_velocities,
                 self.radii,
                 self.horizon,
-                _kernels.cell_stats,
+                compiled=True,
             )
         return self._tree
 

@@ -254,11 +254,17 @@ class _Octree:
         velocities: FloatArray,
         radii: FloatArray,
         horizon: float,
-        cell_stats: CellStats | None = None,
+        compiled: bool = False,
     ) -> _Octree:
-        """``cell_stats``: the per-cell bounds (``cell_stats``, numpy, by default; the
-        compiled checker passes its kernel, which computes the same)."""
-        group, group_velocity = _velocity_groups(velocities)
+        """``compiled``: the velocity groups and the cells' bounds from numba kernels
+        (``_kernels.row_ids``, ``_kernels.cell_stats``; the compiled checker's choice):
+        the same groups, numbered otherwise, and the same bounds to rounding."""
+        stats = cell_stats
+        if compiled:
+            from evade3d.control import _kernels  # numba: imported on first use only
+
+            stats = _kernels.cell_stats
+        group, group_velocity = _velocity_groups(velocities, compiled)
         low = rel.min(axis=0)
         extent = float((rel.max(axis=0) - low).max())
         h = max(float(radii.min()) / 2.0, extent / 2.0**_AXIS_BITS * (1.0 + 1e-9), 1e-6)
@@ -275,7 +281,7 @@ class _Octree:
             new = np.r_[True, (key[1:] != key[:-1]) | (group[1:] != group[:-1])]
             start = np.flatnonzero(new)
             levels.append(
-                _level(start, p, r, v, group_velocity[group[start]], horizon, below, cell_stats)
+                _level(start, p, r, v, group_velocity[group[start]], horizon, below, stats)
             )
             below = start
             if len(start) <= _TOP_CELLS or 3 * (depth + 1) >= 3 * _AXIS_BITS:
@@ -305,9 +311,6 @@ def cell_stats(
     )
 
 
-CellStats = Callable[..., tuple[FloatArray, FloatArray, FloatArray, FloatArray]]
-
-
 def _level(
     start: np.ndarray,
     p: FloatArray,
@@ -316,9 +319,9 @@ def _level(
     u: FloatArray,
     horizon: float,
     below: np.ndarray | None,
-    stats: CellStats | None,
+    stats: Callable[..., tuple[FloatArray, FloatArray, FloatArray, FloatArray]],
 ) -> _Level:
-    centre, slack, r_min, r_max = (stats or cell_stats)(start, p, r, v, u, horizon)
+    centre, slack, r_min, r_max = stats(start, p, r, v, u, horizon)
     count = np.diff(np.r_[start, len(p)])
     if below is None:
         child_first = child_count = np.zeros(len(start), dtype=np.int64)
@@ -364,17 +367,32 @@ def _morton(vox: np.ndarray) -> np.ndarray:
     return code.astype(np.int64)
 
 
-def _velocity_groups(velocities: FloatArray) -> tuple[np.ndarray, FloatArray]:
+def _velocity_groups(
+    velocities: FloatArray, compiled: bool = False
+) -> tuple[np.ndarray, FloatArray]:
     """(n,) group index and (G, 3) velocity of each group.
 
     Identical velocities form a group (one broadcast velocity: a single group); beyond
     ``_EXACT_GROUPS`` distinct ones, velocities are binned and each bin takes the
     velocity of its first point (the cells' ν then covers the difference).
+    ``compiled``: grouped by a hash of the bits (``_kernels.row_ids``, groups in order of
+    first appearance, and −0.0 apart from 0.0), not by sorting.
     """
     n = len(velocities)
     v = np.asarray(velocities, dtype=float)
     if v.strides[0] == 0 or bool(np.all(v == v[0])):
         return np.zeros(n, dtype=np.int64), v[:1].copy()
+    if compiled:
+        from evade3d.control import _kernels  # numba: imported on first use only
+
+        v = np.ascontiguousarray(v)
+        ids = np.empty(n, dtype=np.int64)
+        count = _kernels.row_ids(v.view(np.int64), ids, _EXACT_GROUPS)
+        if count > _EXACT_GROUPS:
+            count = _kernels.row_ids(np.floor(v / _VELOCITY_QUANTUM).astype(np.int64), ids, n)
+        first = np.full(count, n, dtype=np.int64)
+        np.minimum.at(first, ids, np.arange(n))
+        return ids, v[first]
     first, inverse, _ = unique_rows(v)
     if len(first) <= _EXACT_GROUPS:
         return inverse, v[first]
