@@ -12,8 +12,8 @@ field-of-view test of ``tracked.FieldOfView``.
 
 Tracking: ``nearest`` is a brute-force k-nearest-neighbour query; ``planar_normals`` the
 neighbourhood scatters of ``tracking.local_normals`` and their eigen-decompositions
-(``eigh3``, Jacobi rotations), ``local_normals`` both at once; ``row_norms`` and ``unit_rows``
-the norms and unit directions of ``registration``'s.
+(``eigh3``, Jacobi rotations), ``local_normals`` both at once; ``row_norms`` and
+``unit_rows`` are ``registration``'s norms and unit directions.
 
 Registration: ``plane_scatter`` and ``huber_weights`` are the sums of one IRLS step of a
 moving plane, ``plane_irls`` the loop, ``moving_plane`` all of

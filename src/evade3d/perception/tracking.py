@@ -66,6 +66,7 @@ within the noise of one on all) and at most ``MAX_TRACK_CLOUDS`` clouds: the new
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from collections.abc import Callable
@@ -170,8 +171,16 @@ def thin(idx: np.ndarray, cap: int = MAX_TRACK_POINTS) -> np.ndarray:
     """At most ``cap`` of the indices ``idx``, a fixed pseudo-random subset in order."""
     if len(idx) <= cap:
         return idx
-    pick = np.random.default_rng(len(idx)).choice(len(idx), cap, replace=False)
-    return idx[np.sort(pick)]
+    return idx[_thinned(len(idx), cap)]
+
+
+@functools.lru_cache(maxsize=256)
+def _thinned(n: int, cap: int) -> np.ndarray:
+    """``thin``'s positions among n, read-only: drawn once per n (a ping thins each
+    cluster up to three times: its costs, its cloud, its ranges)."""
+    pick = np.sort(np.random.default_rng(n).choice(n, cap, replace=False))
+    pick.setflags(write=False)
+    return pick
 
 
 def pieces(a: np.ndarray, sizes: list[int]) -> list[np.ndarray]:
