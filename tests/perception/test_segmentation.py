@@ -40,6 +40,26 @@ def test_dense_clusters_split_what_the_exact_rule_splits():
     assert labels[0] == 0 and labels[-1] == 1  # numbered by first appearance
 
 
+def test_dense_clusters_compiled_equal_numpy():
+    # three walls, one oblique: the k-NN graph's range rule, its slack, the oblique pairs
+    from evade3d.perception.segmentation import _dense_clusters, oblique_pairs
+
+    rng = np.random.default_rng(5)
+    walls = [_wall(rng, 3000, 40.0, -20, 20), _wall(rng, 3000, 55.0, 25, 60)]
+    oblique = _wall(rng, 2000, 90.0, -5, 5)
+    oblique[:, 0] += 0.8 * oblique[:, 1]
+    pts = np.vstack([*walls, oblique])
+    ranges = np.linalg.norm(pts - SENSOR, axis=1)
+    counts = []
+    for spacing in (COARSE, np.deg2rad(1.0)):
+        oi, oj = oblique_pairs(pts, SENSOR, ranges, spacing)
+        got, k = _dense_clusters(pts, ranges, spacing, oi, oj)
+        want, k_want = _dense_clusters(pts, ranges, spacing, oi, oj, compiled=False)
+        assert k == k_want and np.array_equal(got, want)
+        counts.append(k)
+    assert counts == [3, 3]  # the walls apart, each one whole
+
+
 def test_sixty_thousand_points_with_the_coarse_spacing_finish():
     # measured before the voxel graph: 23 GB and killed (a radius graph of 19 m at 40 m)
     rng = np.random.default_rng(2)

@@ -7,7 +7,8 @@ point (``segmentation.BeamGrid``); ``grid_pairs`` walks the beam grid of
 ``segmentation.grid_neighbours``; ``joined_pairs`` is ``cKDTree.query_pairs`` and the
 clustering distance's test by brute force for a small ping; ``components`` labels the
 connected components of an edge list by union–find, numbered by first appearance (what
-``scipy.sparse.csgraph.connected_components`` and a renumbering give); ``in_view`` is the
+``scipy.sparse.csgraph.connected_components`` and a renumbering give), ``graph_components``
+those of the dense clouds' k-NN graph (``segmentation._dense_clusters``); ``in_view`` is the
 field-of-view test of ``tracked.FieldOfView``.
 
 Tracking: ``nearest`` is a brute-force k-nearest-neighbour query; ``planar_normals`` the
@@ -206,6 +207,36 @@ def components(n, i, j):
             k += 1
         out[p] = labels[r]
     return out, k
+
+
+@_jit
+def graph_components(d, j, rho, factor, floor, slack, oi, oj):
+    """``segmentation._dense_clusters``' graph and its ``components``: representative r
+    joined to each other one j[r, c] found (d finite) within max(``factor``·(ρ_r +
+    ρ_j) / 2, ``floor``) + ``slack``, and the oblique pairs (oi, oj); (labels, count)."""
+    m, k = d.shape
+    n = 0
+    for r in range(m):
+        for c in range(k):
+            n += _graph_edge(d, j, rho, factor, floor, slack, r, c)
+    i = np.empty(n + oi.shape[0], dtype=np.int64)
+    o = np.empty(n + oi.shape[0], dtype=np.int64)
+    e = 0
+    for r in range(m):
+        for c in range(k):
+            if _graph_edge(d, j, rho, factor, floor, slack, r, c):
+                i[e], o[e] = r, j[r, c]
+                e += 1
+    i[n:], o[n:] = oi, oj
+    return components(m, i, o)
+
+
+@_jit
+def _graph_edge(d, j, rho, factor, floor, slack, r, c):
+    """``graph_components``' test of the c-th neighbour of r."""
+    if not np.isfinite(d[r, c]) or j[r, c] == r:
+        return False
+    return d[r, c] <= max(factor * ((rho[r] + rho[j[r, c]]) / 2.0), floor) + slack
 
 
 @_jit
@@ -709,6 +740,9 @@ def _warm_up() -> None:
     tau, w, i = np.array([-1.0, -1.0, 0.0, 0.0]), np.ones(4), np.arange(3, dtype=np.int64)
     same_surface(p, p, np.ones(4), i, i + 1, 0.5, 0.1, 5.0, np.empty(3, dtype=np.bool_))
     components(4, i, i + 1)
+    graph_components(
+        np.ones((4, 2)), np.zeros((4, 2), dtype=np.int64), np.ones(4), 0.5, 1.0, 0.1, i, i
+    )
     grid_pairs(i, i, np.full(16, -1, dtype=np.int64), np.array([1, 4], dtype=np.int64))
     in_view(p, 2.0, 1.0, 1.0)
     joined_pairs(p, np.ones(4), 1.5, 0.5, 1.0)

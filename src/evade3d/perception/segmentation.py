@@ -315,8 +315,11 @@ def _dense_clusters(
     ray_spacing: float,
     oi: NDArray[np.int64],
     oj: NDArray[np.int64],
+    compiled: bool = True,
 ) -> tuple[NDArray[np.int64], int]:
-    """Labels from a k-NN graph on voxel representatives (module docstring)."""
+    """Labels from a k-NN graph on voxel representatives (module docstring).
+    ``compiled``: the graph's edges and components in one numba call
+    (``_kernels.graph_components``: the same test), else numpy's edges."""
     voxel, reps, inverse = coarsest_voxels(points, VOXEL_START, MAX_REPRESENTATIVES)
     m = len(reps)
     p, rho = points[reps], ranges[reps]
@@ -326,13 +329,22 @@ def _dense_clusters(
         p, k=k, distance_upper_bound=float(cluster_distance(rho.max(), ray_spacing)) + slack
     )
     d, j = d.reshape(m, k), j.reshape(m, k)
-    i = np.repeat(np.arange(m), k).reshape(m, k)
-    ok = np.isfinite(d) & (j != i)
-    i, j, d = i[ok], j[ok], d[ok]
-    keep = d <= cluster_distance((rho[i] + rho[j]) / 2.0, ray_spacing) + slack
-    i = np.concatenate([i[keep], inverse[oi]])  # oblique pairs join their voxels
-    j = np.concatenate([j[keep], inverse[oj]])
-    rep_labels, count = _components(m, i, j)
+    oblique = inverse[oi], inverse[oj]  # oblique pairs join their voxels
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        factor = CLUSTER_FACTOR * ray_spacing  # as cluster_distance multiplies
+        rep_labels, count = _kernels.graph_components(
+            d, j.astype(np.int64, copy=False), rho, factor, CLUSTER_FLOOR, slack, *oblique
+        )
+        count = int(count)
+    else:
+        i = np.repeat(np.arange(m), k).reshape(m, k)
+        ok = np.isfinite(d) & (j != i)
+        i, j, d = i[ok], j[ok], d[ok]
+        keep = d <= cluster_distance((rho[i] + rho[j]) / 2.0, ray_spacing) + slack
+        i, j = np.concatenate([i[keep], oblique[0]]), np.concatenate([j[keep], oblique[1]])
+        rep_labels, count = _components(m, i, j)
     first = np.full(count, len(points))  # each label's first point: its earliest voxel's
     np.minimum.at(first, rep_labels, reps)
     order = np.argsort(np.argsort(first))
