@@ -122,3 +122,27 @@ def test_group_spheres_are_numpys_centroids_means_and_covering_radii():
     np.testing.assert_array_equal(centre, oracle_c)  # bit for bit: numpy's operation order
     np.testing.assert_array_equal(mean_v, oracle_v)
     np.testing.assert_array_equal(radius, oracle_r)
+
+
+def test_from_a_hint_the_search_settles_for_a_fit_after_two_sizes():
+    pts = _cloud(6, n=100_000)
+    _, cold = thin_cloud(pts, max_points=5_000)
+    coarse = 1.3 * cold.details["thinned"]["voxel_m"]  # fits, but keeps too few
+    calls = []
+    original = _kernels.voxel_ids
+
+    def counted(*args):
+        calls.append(original(*args))
+        return calls[-1]
+
+    _kernels.voxel_ids = counted
+    try:
+        kept, warm = thin_cloud(pts, max_points=5_000, voxel_hint=coarse)
+    finally:
+        _kernels.voxel_ids = original
+    assert calls[0] < 0.85 * 5_000  # below the band: a cold search would go on
+    assert len(calls) == 2
+    assert len(kept) in [c for c in calls if c <= 5_000]  # a fit found, kept
+    from scipy.spatial import cKDTree
+
+    assert cKDTree(kept).query(pts)[0].max() <= warm.inflation
