@@ -236,6 +236,19 @@ def test_velocity_error_targets_on_scenarios(name):
         assert np.median(statics) <= 0.05, statics
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="found (issue 3), not fixed: paper-2 seed 11 along the default method's path "
+    "(since the reversal term, 4ef9518) attributes 5.30 m/s to 432 static points (median), "
+    "the issue's bound being 0.05 m/s; the other 19 seeds of 0-19 stay under 0.02",
+)
+def test_static_points_keep_no_speed_on_paper_2_seed_11():
+    from evade3d.scenario import load_scenario
+
+    ep = simulate(load_scenario(SCENARIO_DIR / "paper-2.toml"), seed=11)
+    assert ep.summary()["static_speed"]["median"] <= 0.05
+
+
 @pytest.mark.parametrize("n", [400, 200])  # neighbours from a k-D tree; by brute force
 def test_local_normals_compiled_equals_numpy(box, n):
     # a box's surface: its faces planar, its edges and corners not (the view direction)
