@@ -89,3 +89,11 @@ def test_ros2_node_frame_helpers_without_ros():
     quat = [0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4)]
     ned = node.cloud_to_ned([[5.0, 0.0, 0.0]], [100.0, 0.0, -10.0], quat)
     np.testing.assert_allclose(ned, [[5.0, 100.0, 10.0]], atol=1e-12)
+
+
+@pytest.mark.parametrize("page", ["README.md", "BENCHMARKS.md", "docs/evaluation.md"])
+def test_no_heading_of_a_page_appears_twice(page):
+    # twice a results edit pasted the old text after the new (dbfe2d8, 4ef9518's README)
+    headings = re.findall(r"^#{1,3} .*$", (ROOT / page).read_text(encoding="utf-8"), flags=re.M)
+    repeated = {h for h in headings if headings.count(h) > 1}
+    assert not repeated, repeated
