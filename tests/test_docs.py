@@ -93,7 +93,7 @@ def test_ros2_node_frame_helpers_without_ros():
 
 @pytest.mark.parametrize("page", ["README.md", "BENCHMARKS.md", "docs/evaluation.md"])
 def test_no_heading_of_a_page_appears_twice(page):
-    # twice a results edit pasted the old text after the new (dbfe2d8, 4ef9518's README)
+    # twice a results edit pasted the old text after the new (dbfe2d8, 0829ca5)
     headings = re.findall(r"^#{1,3} .*$", (ROOT / page).read_text(encoding="utf-8"), flags=re.M)
     repeated = {h for h in headings if headings.count(h) > 1}
     assert not repeated, repeated
