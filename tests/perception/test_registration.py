@@ -159,3 +159,27 @@ def test_planes_compiled_equals_numpy():
     np.testing.assert_allclose(got.velocity, ref.velocity, rtol=0, atol=1e-9)
     np.testing.assert_allclose(got.variances, ref.variances, rtol=1e-6)
     np.testing.assert_array_equal(np.abs(got.normals @ ref.normals.T).max(axis=1) > 0.999, True)
+
+
+def test_each_thread_draws_its_own_fixed_stream():
+    # a Dask worker runs episodes on threads: a shared Generator reset per fit interleaved
+    # their draws, and a threaded sweep differed from a serial one (seen in CI)
+    import threading
+
+    from evade3d.perception import registration
+
+    seen = {}
+
+    def draw(name):
+        rng = registration._seeded()
+        seen[name] = (rng, rng.random(3))
+
+    threads = [threading.Thread(target=draw, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert seen[0][0] is not seen[1][0]
+    expected = np.random.default_rng(0).random(3)
+    for _, values in seen.values():
+        np.testing.assert_array_equal(values, expected)

@@ -64,6 +64,7 @@ come from 4 × 4 minors, not an SVD: the same inlier sets but at the bound's rou
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -519,16 +520,18 @@ def _compiled_faces(
     return [_MovingPlane(normal[i], *offset[i].tolist(), int(pings[i])) for i in range(count)]
 
 
-_SEED = np.random.PCG64(0)
-_SEED_STATE = _SEED.state
-_SEEDED = np.random.Generator(_SEED)
+_SEED_STATE = np.random.PCG64(0).state
+_PER_THREAD = threading.local()  # threads (a Dask worker's) must not share a stream
 
 
 def _seeded() -> np.random.Generator:
-    """``np.random.default_rng(0)``'s stream from its start: one Generator, its state
-    set back (a tenth of the time of seeding a new one)."""
-    _SEED.state = _SEED_STATE
-    return _SEEDED
+    """``np.random.default_rng(0)``'s stream from its start: this thread's Generator,
+    its state set back (a tenth of the time of seeding a new one)."""
+    rng = getattr(_PER_THREAD, "rng", None)
+    if rng is None:
+        rng = _PER_THREAD.rng = np.random.Generator(np.random.PCG64(0))
+    rng.bit_generator.state = _SEED_STATE
+    return rng
 
 
 def _planes(
