@@ -13,8 +13,8 @@ the side that fitted the previous ping when one is given (consecutive pings of o
 need about the same, and it then often takes one pass) and then settles for the best
 fit after two sizes: near the limit the count jumps by ±20 % between sides 1 % apart,
 so more sizes rarely keep more points (measured, 11 bench pings at 10^6 rays: 1-6
-passes and 29-88 ms before, at most 2 passes after). Clouds at or under the limit pass
-through untouched, so the exact checkers see every point.
+passes and 29-88 ms before, 1-2 after; more only while no size fits). Clouds at or
+under the limit pass through untouched, so the exact checkers see every point.
 """
 
 from __future__ import annotations
