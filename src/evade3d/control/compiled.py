@@ -27,6 +27,7 @@ class CompiledChecker(FastChecker):
     """The reference's decisions from compiled kernels (see the module doc)."""
 
     name = "compiled"
+    _compiled_tree = True  # the octree's groups and bounds from the kernels too
     _flat: tuple | None = None
 
     def _capped_counts(self, cands: FloatArray, need: int) -> np.ndarray:
@@ -42,17 +43,6 @@ class CompiledChecker(FastChecker):
             cands, float(self.horizon), self._octree().margin, *self._flat_tree(), int(need), out
         )
         return out
-
-    def _octree(self) -> _Octree:
-        if self._tree is None:
-            self._tree = _Octree.build(
-                self.points - self.position,
-                self.point_velocities,
-                self.radii,
-                self.horizon,
-                compiled=True,
-            )
-        return self._tree
 
     def _nearest_first(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         if self._flat is None:

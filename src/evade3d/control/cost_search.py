@@ -34,7 +34,8 @@ Cost terms (weights in :class:`CostWeights`):
   without it (sweep seed 0): side flips 9.4 -> 2.3 % of avoiding steps over 1,000
   episodes per moving class, 12.5 -> 5.3 % with the dense sonar (200 per class), 15.1
   -> 7.9 % in ``gap``; collisions 4 -> 6 in 5,000, 8 -> 5 in 1,000 dense, 0 -> 0 in
-  400 ``static-field`` and ``gap``; gap timeouts 7 -> 6 of 200;
+  400 ``static-field`` and ``gap``, 0 -> 3 in seeds 0-19 of the bundled dense
+  scenarios (paper-1-dense 13 and 19, paper-2-dense 7); gap timeouts 7 -> 6 of 200;
 - ``pace``: 1 − s/s_max, the candidate's speed s: where no candidate gains on the goal
   (along a wall between the vehicle and the goal), progress alone prefers the slowest,
   which regresses least, and the vehicle crawls along the wall at min_speed until the
@@ -194,6 +195,11 @@ def representatives(
     )
 
 
+def _turn_sign(yaw_offset: FloatArray | float) -> FloatArray:
+    """+1 right, −1 left, 0 for a yaw offset within 1e-6 rad of none."""
+    return np.sign(np.round(yaw_offset, 6))
+
+
 class CostSearch:
     """The ``evade3d`` decision method (stateful: it remembers the side it passes on)."""
 
@@ -323,7 +329,7 @@ class CostSearch:
         else:
             if side != 0:
                 self._side = side  # avoiding: keep passing on this side
-            self._turn = int(np.sign(np.round(yaw_off[best], 6)))  # 0 holds the heading
+            self._turn = int(_turn_sign(yaw_off[best]))  # 0 holds the heading
 
         def explain(i: int) -> dict:
             return {
@@ -453,7 +459,7 @@ class CostSearch:
         terms["colregs"] = (
             0.5 * (1.0 - starboard) if moving and goal_conflicts else np.zeros(len(vel))
         )
-        turn_sign = np.sign(np.round(yaw_off, 6))
+        turn_sign = _turn_sign(yaw_off)
         terms["reversal"] = (
             ((turn_sign != 0) & (turn_sign != self._turn)).astype(float)
             if self._turn

@@ -56,6 +56,7 @@ class FastChecker(LemmaChecker):
 
     name = "fast"
     _tree: _Octree | None = None  # built on first use, once per step
+    _compiled_tree = False  # numpy builds the octree (compiled.CompiledChecker: numba)
 
     def counts(self, candidates: FloatArray) -> np.ndarray:
         """col() of Algorithm 4 for each candidate (capped at maxColNum + 1)."""
@@ -108,7 +109,11 @@ class FastChecker(LemmaChecker):
     def _octree(self) -> _Octree:
         if self._tree is None:
             self._tree = _Octree.build(
-                self.points - self.position, self.point_velocities, self.radii, self.horizon
+                self.points - self.position,
+                self.point_velocities,
+                self.radii,
+                self.horizon,
+                compiled=self._compiled_tree,
             )
         return self._tree
 
