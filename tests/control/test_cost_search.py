@@ -5,7 +5,13 @@ import pytest
 
 from evade3d.config import ControllerConfig, VehicleConfig
 from evade3d.control.controller import Evader
-from evade3d.control.cost_search import CostSearch, CostWeights, conflict_times, representatives
+from evade3d.control.cost_search import (
+    CostSearch,
+    CostWeights,
+    conflict_times,
+    near_term_intrusion,
+    representatives,
+)
 from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.control.safety import LemmaChecker
 from evade3d.geometry import yaw_pitch
@@ -51,6 +57,24 @@ def test_conflict_times_match_a_sampled_oracle(compiled):
                 assert ttc[i] == pytest.approx(first, abs=2e-3)
             else:
                 assert ttc[i] == np.inf
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_near_term_intrusion_is_conflict_times_intrusion_exactly(compiled):
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        n = int(rng.integers(0, 80))
+        pts = Q + rng.uniform(-120, 120, size=(n, 3))
+        vo = rng.normal(size=(n, 3)) * rng.uniform(0, 3)
+        cands = rng.normal(size=(int(rng.integers(1, 40)), 3)) * 6
+        radii = rng.uniform(3, 12, size=n)
+        if n and trial % 2:  # points just reached at the end of the escape time
+            c = cands[0]
+            along = c - vo[: n // 2]
+            pts[: n // 2] = Q + along * 3.0 + radii[: n // 2, None] * rng.normal(size=(n // 2, 3))
+        want = conflict_times(Q, cands, pts, vo, radii, 80.0, 3.0, compiled=compiled)[2]
+        got = near_term_intrusion(Q, cands, pts, vo, radii, 3.0, compiled=compiled)
+        np.testing.assert_array_equal(got, want)
 
 
 def test_free_water_takes_the_goal_command():

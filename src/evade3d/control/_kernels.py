@@ -132,6 +132,32 @@ def conflict_times(
 
 
 @_jit
+def intrusion(position, cands, points, velocities, radii, escape_time, out):
+    """``conflict_times``'s intrusion alone (the same arithmetic, so the same bits)."""
+    c0 = np.ascontiguousarray(cands[:, 0])
+    c1 = np.ascontiguousarray(cands[:, 1])
+    c2 = np.ascontiguousarray(cands[:, 2])
+    out[:] = 0.0
+    for j in range(points.shape[0]):
+        p0 = points[j, 0] - position[0]
+        p1 = points[j, 1] - position[1]
+        p2 = points[j, 2] - position[2]
+        v0, v1, v2 = velocities[j, 0], velocities[j, 1], velocities[j, 2]
+        pp = p0 * p0 + p1 * p1 + p2 * p2
+        r = radii[j]
+        for i in range(c0.shape[0]):
+            w0 = c0[i] - v0
+            w1 = c1[i] - v1
+            w2 = c2[i] - v2
+            pw = p0 * w0 + p1 * w1 + p2 * w2
+            ww = w0 * w0 + w1 * w1 + w2 * w2
+            free = pw / ww if ww > 0.0 else 0.0
+            tau_s = min(max(free, 0.0), escape_time)
+            d_s = np.sqrt(max(pp - 2.0 * tau_s * pw + tau_s * tau_s * ww, 0.0))
+            out[i] = max(out[i], r - d_s)
+
+
+@_jit
 def bounds(points):
     """The (3,) minimum and maximum of (n, 3) points, in one pass."""
     low = points[0].copy()

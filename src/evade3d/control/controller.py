@@ -153,6 +153,8 @@ class Evader:
             y, z = np.meshgrid(np.linspace(-30.0, 30.0, side), np.linspace(-30.0, 30.0, side))
             wall = np.column_stack([np.full(y.size, 40.0), y.ravel(), z.ravel()])[:n]
             probe.step(k * self.dt, q, v, wall, goal)
+        around = 0.5 * self.vehicle.safety_radius * np.vstack([np.eye(3), -np.eye(3)])
+        probe.step(3 * self.dt, q, v, around, goal)  # boxed in: no candidate safe, fallback
 
     def reset(self) -> None:
         self.perception.reset()

@@ -161,6 +161,41 @@ def conflict_times(
     return ttc, margin, intrusion
 
 
+def near_term_intrusion(
+    position: FloatArray,
+    candidates: FloatArray,
+    points: FloatArray,
+    velocities: FloatArray,
+    radii: FloatArray,
+    escape_time: float,
+    compiled: bool = False,
+) -> FloatArray:
+    """``conflict_times``'s intrusion alone, the same values from fewer points: within
+    [0, escape_time] a point is no nearer than |p| − (max|c| + |v_O|)·escape_time, so one
+    farther than its radius by more than a slack far above the rounding of either
+    cannot intrude and is skipped."""
+    p = points - position
+    dist = np.sqrt(np.einsum("nk,nk->n", p, p))
+    fastest = float(np.sqrt(np.einsum("mk,mk->m", candidates, candidates)).max(initial=0.0))
+    reach = (fastest + np.sqrt(np.einsum("nk,nk->n", velocities, velocities))) * escape_time
+    near = dist - reach <= radii + 1e-6 * (dist + reach + radii) + 1e-9
+    points, velocities, radii = points[near], velocities[near], radii[near]
+    if not compiled:
+        return conflict_times(
+            position, candidates, points, velocities, radii, escape_time, escape_time
+        )[2]
+    from evade3d.control import _kernels
+
+    out = np.zeros(len(candidates))
+    _kernels.intrusion(
+        *(np.ascontiguousarray(a, dtype=float) for a in (position, candidates, points)),
+        *(np.ascontiguousarray(a, dtype=float) for a in (velocities, radii)),
+        float(escape_time),
+        out,
+    )
+    return out
+
+
 def representatives(
     points: FloatArray,
     velocities: FloatArray,
@@ -306,7 +341,10 @@ class CostSearch:
                 np.full(len(s.points), s.safety_radius),
                 4 * self.max_representatives,
             )
-            _, _, hard_intrusion = self._conflicts(s, vel, hard)
+            compiled = s.config.implementation == "compiled"
+            hard_intrusion = near_term_intrusion(
+                s.position, vel, *hard, ESCAPE_STEPS * s.dt, compiled=compiled
+            )
             t_rank = np.round(np.minimum(ttc, s.horizon), 6)
             order = np.lexsort(
                 (
