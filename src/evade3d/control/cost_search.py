@@ -69,12 +69,19 @@ Algorithms 1-2 (right before left).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from evade3d.control.goal import goal_command
 from evade3d.control.limits import SpeedWindow
-from evade3d.control.search import build_candidates, speeds, yaw_offsets
+from evade3d.control.search import (
+    DirectionGrid,
+    direction_grid,
+    grid_candidates,
+    speeds,
+    yaw_offsets,
+)
 from evade3d.control.situation import Decision, Situation
 from evade3d.geometry import FloatArray, rot_yaw_pitch
 
@@ -230,6 +237,13 @@ def representatives(
     )
 
 
+@lru_cache(maxsize=8)
+def _directions(turn_limit: float, grid: int) -> DirectionGrid:
+    """The (θ0, ψ0) grid of the search: yaw and pitch offsets 0, +, −, ... alike."""
+    offsets = yaw_offsets(turn_limit, grid)
+    return direction_grid(offsets, offsets, turn_limit)
+
+
 def _turn_sign(yaw_offset: FloatArray | float) -> FloatArray:
     """+1 right, −1 left, 0 for a yaw offset within 1e-6 rad of none."""
     return np.sign(np.round(yaw_offset, 6))
@@ -254,13 +268,11 @@ class CostSearch:
     def candidates(self, s: Situation) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(velocities, yaw offsets, pitch offsets): the goal command first, then the
         speed × pitch × yaw grid in the paper's order (θ0 = 0 first, then ±)."""
-        grid = s.config.grid
-        yaws = yaw_offsets(s.turn_limit, grid)
-        pitches = yaw_offsets(s.turn_limit, grid)  # 0, +, −, ... symmetric
         window = s.window
         if s.data_age > 0.0:  # no ping: slow down at the max rate while blind
             window = SpeedWindow(window.low, window.low, window.recovering)
-        cands = build_candidates(s.psi, s.theta, speeds(window, grid), pitches, yaws, s.turn_limit)
+        directions = _directions(s.turn_limit, s.config.grid)
+        cands = grid_candidates(s.psi, s.theta, speeds(window, s.config.grid), directions)
         goal_cmd, _ = goal_command(
             s.position, s.velocity, s.goal, window.high, self._goal_turn_limit(s)
         )

@@ -30,14 +30,6 @@ class CandidateSet:
     def __len__(self) -> int:
         return len(self.speed)
 
-    def take(self, mask: np.ndarray) -> CandidateSet:
-        return CandidateSet(
-            self.velocities[mask],
-            self.speed[mask],
-            self.yaw_offset[mask],
-            self.pitch_offset[mask],
-        )
-
 
 def speeds(window: SpeedWindow, grid: int) -> FloatArray:
     """Algorithm 1, line 2: v0 = A, A + B/N, …, A + B (slow before fast).
@@ -68,6 +60,50 @@ def pitch_offsets(turn_limit: float, grid: int, depth_preference: int) -> FloatA
     return -turn_limit + 2.0 * turn_limit * i / grid
 
 
+@dataclass(frozen=True)
+class DirectionGrid:
+    """The (θ0, ψ0) pairs of a search in loop order, before the heading is applied.
+
+    local : (k, 3) R(θ0)·R(ψ0)·(1, 0, 0) of every pair; keep : (k,) bool, the pairs within
+    the turn limit (Eq. 6); yaw_offset, pitch_offset : the kept pairs' offsets.
+    """
+
+    local: FloatArray
+    keep: np.ndarray
+    yaw_offset: FloatArray
+    pitch_offset: FloatArray
+
+
+def direction_grid(pitches: FloatArray, yaws: FloatArray, turn_limit: float) -> DirectionGrid:
+    """Every (θ0, ψ0) pair, pitch-major; those whose combined turn exceeds α·dt dropped."""
+    t0, p0 = np.asarray(pitches)[:, None], np.asarray(yaws)[None, :]
+    # R(θ0)·R(ψ0)·(1, 0, 0) = (cθ0·cψ0, sψ0, −sθ0·cψ0), for all pairs at once
+    local = np.stack(
+        np.broadcast_arrays(np.cos(t0) * np.cos(p0), np.sin(p0), -np.sin(t0) * np.cos(p0)), axis=-1
+    ).reshape(-1, 3)
+    yaw_offset = np.tile(yaws, len(pitches))
+    pitch_offset = np.repeat(pitches, len(yaws))
+    # Eq. (6) bounds the combined yaw+pitch turn: drop pitched candidates beyond α·dt.
+    turn = np.arccos(np.clip(np.cos(pitch_offset) * np.cos(yaw_offset), -1.0, 1.0))
+    keep = turn <= turn_limit + TOLERANCE
+    return DirectionGrid(local, keep, yaw_offset[keep], pitch_offset[keep])
+
+
+def grid_candidates(
+    psi: float, theta: float, speed_values: FloatArray, grid: DirectionGrid
+) -> CandidateSet:
+    """R(ψ, θ)·R(θ0)·R(ψ0)·(v0, 0, 0) for every speed and kept pair of ``grid``, in loop
+    order (speed outermost)."""
+    dirs = (grid.local @ rot_yaw_pitch(psi, theta).T)[grid.keep]
+    sp = np.repeat(speed_values, len(dirs))
+    return CandidateSet(
+        velocities=sp[:, None] * np.tile(dirs, (len(speed_values), 1)),
+        speed=sp,
+        yaw_offset=np.tile(grid.yaw_offset, len(speed_values)),
+        pitch_offset=np.tile(grid.pitch_offset, len(speed_values)),
+    )
+
+
 def build_candidates(
     psi: float,
     theta: float,
@@ -76,25 +112,8 @@ def build_candidates(
     yaws: FloatArray,
     turn_limit: float,
 ) -> CandidateSet:
-    """R(ψ, θ)·R(θ0)·R(ψ0)·(v0, 0, 0) for every (v0, θ0, ψ0) in loop order."""
-    body = rot_yaw_pitch(psi, theta)
-    t0, p0 = np.asarray(pitches)[:, None], np.asarray(yaws)[None, :]
-    # R(θ0)·R(ψ0)·(1, 0, 0) = (cθ0·cψ0, sψ0, −sθ0·cψ0), for all pairs at once
-    local = np.stack(
-        np.broadcast_arrays(np.cos(t0) * np.cos(p0), np.sin(p0), -np.sin(t0) * np.cos(p0)), axis=-1
-    ).reshape(-1, 3)
-    dirs = local @ body.T
-    n_dir = len(dirs)
-    sp = np.repeat(speed_values, n_dir)
-    cand = CandidateSet(
-        velocities=sp[:, None] * np.tile(dirs, (len(speed_values), 1)),
-        speed=sp,
-        yaw_offset=np.tile(np.tile(yaws, len(pitches)), len(speed_values)),
-        pitch_offset=np.tile(np.repeat(pitches, len(yaws)), len(speed_values)),
-    )
-    # Eq. (6) bounds the combined yaw+pitch turn: drop pitched candidates beyond α·dt.
-    turn = np.arccos(np.clip(np.cos(cand.pitch_offset) * np.cos(cand.yaw_offset), -1.0, 1.0))
-    return cand.take(turn <= turn_limit + TOLERANCE)
+    """R(ψ, θ)·R(θ0)·R(ψ0)·(v0, 0, 0) for every (v0, θ0, ψ0) in loop order, within α·dt."""
+    return grid_candidates(psi, theta, speed_values, direction_grid(pitches, yaws, turn_limit))
 
 
 def algorithm1_candidates(
