@@ -28,6 +28,7 @@ class CompiledChecker(FastChecker):
 
     name = "compiled"
     _compiled_tree = True  # the octree's groups and bounds from the kernels too
+    _small_pairs = 0  # the kernels beat the reference's numpy at every size
     _flat: tuple | None = None
 
     def _capped_counts(self, cands: FloatArray, need: int) -> np.ndarray:

@@ -57,13 +57,14 @@ class FastChecker(LemmaChecker):
     name = "fast"
     _tree: _Octree | None = None  # built on first use, once per step
     _compiled_tree = False  # numpy builds the octree (compiled.CompiledChecker: numba)
+    _small_pairs = _SMALL_PAIRS  # up to this many pairs the reference decides
 
     def counts(self, candidates: FloatArray) -> np.ndarray:
         """col() of Algorithm 4 for each candidate (capped at maxColNum + 1)."""
         candidates = np.asarray(candidates, dtype=float)
         if len(self.points) == 0:
             return np.zeros(len(candidates), dtype=np.int64)
-        if len(self.points) * len(candidates) <= _SMALL_PAIRS:
+        if len(self.points) * len(candidates) <= self._small_pairs:
             return super().counts(candidates)
         out = np.empty(len(candidates), dtype=np.int64)
         for lo in range(0, len(candidates), _COUNT_BATCH):
@@ -77,7 +78,7 @@ class FastChecker(LemmaChecker):
         candidates = np.asarray(candidates, dtype=float)
         if len(self.points) == 0:
             return np.ones(len(candidates), dtype=bool)
-        if len(self.points) * len(candidates) <= _SMALL_PAIRS:
+        if len(self.points) * len(candidates) <= self._small_pairs:
             return super().safe_mask(candidates)
         out = np.empty(len(candidates), dtype=bool)
         for lo in range(0, len(candidates), _COUNT_BATCH):
@@ -93,7 +94,7 @@ class FastChecker(LemmaChecker):
             return None
         if len(self.points) == 0:
             return 0
-        if len(self.points) * len(candidates) <= _SMALL_PAIRS:
+        if len(self.points) * len(candidates) <= self._small_pairs:
             return super().first_safe(candidates)
         lo, batch = 0, _FIRST_BATCH
         while lo < len(candidates):
