@@ -291,6 +291,33 @@ def test_field_of_view_compiled_equals_the_sonar():
             np.testing.assert_array_equal(FieldOfView(sonar)(q, psi, theta, points), want)
 
 
+@pytest.mark.parametrize("shape", ["blob", "cylinder", "flat", "lattice"])
+def test_grid_nearest_equals_the_k_d_tree_with_a_bound(shape):
+    """Clouds spread in 3D, on a surface, on a plane (one flat axis), and on a lattice
+    (equal distances: then the distances only); queries inside and far outside."""
+    from evade3d.perception._kernels import grid_nearest
+
+    rng = np.random.default_rng(["blob", "cylinder", "flat", "lattice"].index(shape))
+    for _ in range(40):
+        m, n, k = (int(x) for x in rng.integers((1, 1, 1), (400, 300, 20)))
+        if shape == "blob":
+            ref = rng.normal(0.0, 10.0, (m, 3))
+        elif shape == "cylinder":
+            t, z = rng.uniform(0.0, np.pi, m), rng.uniform(0.0, 30.0, m)
+            ref = np.c_[20.0 * np.cos(t), 20.0 * np.sin(t) + 100.0, z]
+        elif shape == "flat":
+            ref = np.c_[rng.uniform(0.0, 50.0, (m, 2)), np.zeros(m)]
+        else:
+            ref = np.round(rng.normal(0.0, 3.0, (m, 3)))
+        query = np.concatenate([ref[: n // 2], rng.normal(0.0, 60.0, (n - n // 2, 3))])
+        upper = float(rng.choice([np.inf, rng.uniform(0.1, 30.0)]))
+        want = cKDTree(ref).query(query, k=k, distance_upper_bound=upper)
+        got = grid_nearest(ref, query, k, upper)
+        np.testing.assert_array_equal(got[0], want[0].reshape(len(query), k))
+        if shape != "lattice":
+            np.testing.assert_array_equal(got[1], want[1].reshape(len(query), k))
+
+
 def test_nearest_equals_the_k_d_tree():
     rng = np.random.default_rng(7)
     for n, m in ((40, 3), (50, 60), (300, 400)):  # too few points for k; brute force; a tree

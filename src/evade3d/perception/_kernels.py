@@ -37,6 +37,7 @@ import numba
 import numpy as np
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False)
+CELLS_PER_POINT = 0.5
 
 
 @_jit
@@ -664,6 +665,119 @@ def nearest(ref, query, k):
 
 
 @_jit
+def _grid_cells(ref, cells):
+    """A uniform grid over ``ref`` (m, 3) of about ``cells`` cells: (lower corner, side,
+    cells per axis, each cell's first slot in ``order``, ref rows in cell order)."""
+    m = ref.shape[0]
+    lo, hi = ref[0].copy(), ref[0].copy()
+    for r in range(m):
+        for a in range(3):
+            lo[a] = min(lo[a], ref[r, a])
+            hi[a] = max(hi[a], ref[r, a])
+    ext = hi - lo
+    floor = max(ext.max(), 1e-9) / cells  # a flat axis spans one cell
+    side = (max(ext[0], floor) * max(ext[1], floor) * max(ext[2], floor) / cells) ** (1 / 3)
+    dims = np.empty(3, dtype=np.int64)
+    while True:
+        for a in range(3):
+            dims[a] = int(ext[a] / side) + 1
+        if dims[0] * dims[1] * dims[2] <= 4 * cells:
+            break
+        side *= 1.25
+    cell = np.empty(m, dtype=np.int64)
+    start = np.zeros(dims[0] * dims[1] * dims[2] + 1, dtype=np.int64)
+    for r in range(m):
+        c = 0
+        for a in range(3):
+            c = c * dims[a] + min(int((ref[r, a] - lo[a]) / side), dims[a] - 1)
+        cell[r] = c
+        start[c + 1] += 1
+    for c in range(start.shape[0] - 1):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(m, dtype=np.int64)
+    for r in range(m):
+        order[fill[cell[r]]] = r
+        fill[cell[r]] += 1
+    return lo, side, dims, start, order
+
+
+@_jit
+def grid_nearest(ref, query, k, upper):
+    """``cKDTree(ref).query(query, k, distance_upper_bound=upper)`` on a uniform grid:
+    distances (n, k) ascending, squared and summed as cKDTree does, neighbours at or past
+    ``upper`` left out (inf, index m); indices the lower first among equal distances (as
+    ``nearest``). Each query visits the grid's cells in shells of growing Chebyshev
+    radius s around its own (clamped into the grid) and stops once the cells outside the
+    shell, all beyond its faces, cannot hold a nearer point."""
+    n, m = query.shape[0], ref.shape[0]
+    dist = np.full((n, k), np.inf)
+    idx = np.full((n, k), m, dtype=np.int64)
+    if m == 0:
+        return dist, idx
+    lo, side, dims, start, order = _grid_cells(ref, max(int(m * CELLS_PER_POINT), 1))
+    ub2 = upper * upper
+    # cells were found by rounded divisions: a point may sit this far outside its own
+    margin = 1e-6 * side + 1e-12 * (np.abs(lo).max() + dims.max() * side)
+    bd, bi = np.empty(k), np.empty(k, dtype=np.int64)  # this query's nearest so far
+    for i in range(n):
+        q0, q1, q2 = query[i, 0], query[i, 1], query[i, 2]
+        h0 = min(max(int(math.floor((q0 - lo[0]) / side)), 0), dims[0] - 1)
+        h1 = min(max(int(math.floor((q1 - lo[1]) / side)), 0), dims[1] - 1)
+        h2 = min(max(int(math.floor((q2 - lo[2]) / side)), 0), dims[2] - 1)
+        bd[:] = np.inf
+        bi[:] = m
+        worst = min(np.inf, ub2)  # squared: what a point must beat to get in
+        s = 0
+        while True:
+            x0, x1 = max(h0 - s, 0), min(h0 + s, dims[0] - 1)
+            y0, y1 = max(h1 - s, 0), min(h1 + s, dims[1] - 1)
+            z0, z1 = max(h2 - s, 0), min(h2 + s, dims[2] - 1)
+            for x in range(x0, x1 + 1):
+                for y in range(y0, y1 + 1):
+                    row = (x * dims[1] + y) * dims[2]
+                    inner = abs(x - h0) < s and abs(y - h1) < s
+                    step = z1 - z0 if inner and z1 - z0 > 0 else 1  # inner: z faces only
+                    for z in range(z0, z1 + 1, step):
+                        if inner and abs(z - h2) < s:
+                            continue
+                        for t in range(start[row + z], start[row + z + 1]):
+                            r = order[t]
+                            a, b, c = q0 - ref[r, 0], q1 - ref[r, 1], q2 - ref[r, 2]
+                            d = a * a + b * b + c * c
+                            if d > worst or (d == worst and (d == ub2 or r >= bi[k - 1])):
+                                continue
+                            u = k - 1  # insert: ascending (distance, index)
+                            while u > 0 and (bd[u - 1] > d or (bd[u - 1] == d and bi[u - 1] > r)):
+                                bd[u], bi[u] = bd[u - 1], bi[u - 1]
+                                u -= 1
+                            bd[u], bi[u] = d, r
+                            worst = min(bd[k - 1], ub2)
+            gap = np.inf  # from q to the nearest side of the shell with cells beyond it
+            if x0 > 0:
+                gap = min(gap, q0 - (lo[0] + x0 * side))
+            if y0 > 0:
+                gap = min(gap, q1 - (lo[1] + y0 * side))
+            if z0 > 0:
+                gap = min(gap, q2 - (lo[2] + z0 * side))
+            if x1 < dims[0] - 1:
+                gap = min(gap, lo[0] + (x1 + 1) * side - q0)
+            if y1 < dims[1] - 1:
+                gap = min(gap, lo[1] + (y1 + 1) * side - q1)
+            if z1 < dims[2] - 1:
+                gap = min(gap, lo[2] + (z1 + 1) * side - q2)
+            if gap == np.inf:
+                break  # the shell covers the grid
+            gap = max(gap - margin, 0.0)
+            if gap * gap > worst or gap * gap >= ub2:
+                break
+            s += 1
+        for u in range(k):
+            dist[i, u], idx[i, u] = math.sqrt(bd[u]), bi[u]
+    return dist, idx
+
+
+@_jit
 def _within_plane(p, tau, n, u, d, bound):
     """(m,) bool: |n·p − u·τ − d| ≤ ``bound`` (``registration._MovingPlane.distance``)."""
     near = np.empty(p.shape[0], dtype=np.bool_)
@@ -763,6 +877,7 @@ def _warm_up() -> None:
     median(np.ones(4))
     H = np.array([[0.0, 1.0, 0.0]])
     nearest(p, p, 2)
+    grid_nearest(p, p, 2, np.inf)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     local_normals(p, p, np.ones(4), 2, np.zeros((4, 3)), 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)

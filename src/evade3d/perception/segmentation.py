@@ -318,27 +318,28 @@ def _dense_clusters(
     compiled: bool = True,
 ) -> tuple[NDArray[np.int64], int]:
     """Labels from a k-NN graph on voxel representatives (module docstring).
-    ``compiled``: the graph's edges and components in one numba call
-    (``_kernels.graph_components``: the same test), else numpy's edges."""
+    ``compiled``: the k-NN on a grid (``_kernels.grid_nearest``) and the graph's edges
+    and components in one numba call (``_kernels.graph_components``: the same test), else
+    cKDTree's k-NN and numpy's edges."""
     voxel, reps, inverse = coarsest_voxels(points, VOXEL_START, MAX_REPRESENTATIVES)
     m = len(reps)
     p, rho = points[reps], ranges[reps]
     slack = voxel * np.sqrt(3.0)
     k = min(GRAPH_NEIGHBOURS + 1, m)
-    d, j = cKDTree(p).query(
-        p, k=k, distance_upper_bound=float(cluster_distance(rho.max(), ray_spacing)) + slack
-    )
-    d, j = d.reshape(m, k), j.reshape(m, k)
+    reach = float(cluster_distance(rho.max(), ray_spacing)) + slack
     oblique = inverse[oi], inverse[oj]  # oblique pairs join their voxels
     if compiled:
         from evade3d.perception import _kernels  # numba: imported on first use only
 
+        d, j = _kernels.grid_nearest(np.ascontiguousarray(p), np.ascontiguousarray(p), k, reach)
         factor = CLUSTER_FACTOR * ray_spacing  # as cluster_distance multiplies
         rep_labels, count = _kernels.graph_components(
             d, j.astype(np.int64, copy=False), rho, factor, CLUSTER_FLOOR, slack, *oblique
         )
         count = int(count)
     else:
+        d, j = cKDTree(p).query(p, k=k, distance_upper_bound=reach)
+        d, j = d.reshape(m, k), j.reshape(m, k)
         i = np.repeat(np.arange(m), k).reshape(m, k)
         ok = np.isfinite(d) & (j != i)
         i, j, d = i[ok], j[ok], d[ok]

@@ -75,7 +75,6 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from scipy.spatial import cKDTree
 
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.kalman import VelocityKF
@@ -110,16 +109,19 @@ could see from that pose, ignoring occlusion (``Sonar.in_field_of_view``)."""
 
 def nearest(ref: FloatArray, query: FloatArray, k: int = 1) -> tuple[FloatArray, np.ndarray]:
     """``cKDTree(ref).query(query, k)``: the distances and indices, (n,) for k = 1, else
-    (n, k), of the k points of ``ref`` (m, 3) nearest to each of ``query`` (n, 3). Up to
-    n·m = ``BRUTE_FORCE_PAIRS`` by brute force in numba (``_kernels.nearest``: the same
-    distances and, but for equally near points, indices; measured: 6 against 60 us at
-    50 × 50 points, 104 against 170 us at 256 × 256, no tree to build)."""
-    if len(ref) * len(query) > BRUTE_FORCE_PAIRS:  # a tree split at midpoints: the same
-        # neighbours, built in about half the time (measured: 5.9 against 10.4 ms, 30k points)
-        return cKDTree(ref, balanced_tree=False, compact_nodes=False).query(query, k=k)
+    (n, k), of the k points of ``ref`` (m, 3) nearest to each of ``query`` (n, 3), in numba
+    (the same distances and, but for equally near points, indices; no tree to build): up
+    to n·m = ``BRUTE_FORCE_PAIRS`` by brute force (``_kernels.nearest``; measured: 6
+    against 60 us at 50 × 50 points, 104 against 170 us at 256 × 256), else on a uniform
+    grid (``_kernels.grid_nearest``; measured, points on a cylinder: 5.1 against 10.8 ms
+    for 29k queries in 256 points, 0.9 against 5.8 ms for 256 queries in 29k, k = 10)."""
     from evade3d.perception import _kernels  # numba: imported on first use only
 
-    d, j = _kernels.nearest(np.ascontiguousarray(ref), np.ascontiguousarray(query), k)
+    ref, query = np.ascontiguousarray(ref), np.ascontiguousarray(query)
+    if len(ref) * len(query) > BRUTE_FORCE_PAIRS:
+        d, j = _kernels.grid_nearest(ref, query, k, np.inf)
+    else:
+        d, j = _kernels.nearest(ref, query, k)
     return (d[:, 0], j[:, 0]) if k == 1 else (d, j)
 
 
