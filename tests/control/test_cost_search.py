@@ -77,6 +77,36 @@ def test_near_term_intrusion_is_conflict_times_intrusion_exactly(compiled):
         np.testing.assert_array_equal(got, want)
 
 
+def test_compiled_terms_and_surface_test_are_numpys_exactly():
+    rng = np.random.default_rng(4)
+    for trial in range(300):
+        n = int(rng.integers(0, 30))
+        q = np.array([0.0, 0.0, rng.uniform(-5.0, 40.0)])
+        v = rng.normal(size=3) * rng.uniform(0.0, 12.0)
+        v[2] *= 0.3
+        goal = q + rng.normal(size=3) * 300.0
+        cfg = ControllerConfig(method="evade3d", grid=int(rng.integers(2, 11)))
+        cfg = cfg.model_copy(update={"min_depth": None if trial % 5 == 0 else 0.0})
+        pts = q + rng.uniform(-80, 80, size=(n, 3))
+        vo = rng.normal(size=(n, 3)) * rng.uniform(0, 1)
+        s = make_situation(q, v, goal, pts, vo, np.full(n, 10.0), LIM, cfg, safety_radius=10.0)
+        if trial % 2:
+            s = dataclasses.replace(s, designated_depth=rng.uniform(0.0, 50.0))
+        search = CostSearch()
+        search._side, search._turn = (int(x) for x in rng.integers(-1, 2, size=2))
+        vel, yaw_off, _ = search.candidates(s)
+        results = []
+        for impl in ("fast", "compiled"):
+            si = dataclasses.replace(s, config=cfg.model_copy(update={"implementation": impl}))
+            terms = search._terms(si, vel, yaw_off, bool(trial % 3))
+            results.append((terms, search._clear_of_surface(si, vel)))
+        (numpy_terms, numpy_clear), (compiled_terms, compiled_clear) = results
+        assert list(compiled_terms) == list(numpy_terms)
+        for k in numpy_terms:
+            np.testing.assert_array_equal(compiled_terms[k], numpy_terms[k], err_msg=k)
+        np.testing.assert_array_equal(compiled_clear, numpy_clear)
+
+
 def test_free_water_takes_the_goal_command():
     d = CostSearch()(situation(np.array([0.0, 6.0, 0.0]), np.empty((0, 3)), np.zeros(3)))
     assert d.branch == "goal" and d.collision_count == 0

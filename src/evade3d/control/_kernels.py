@@ -158,6 +158,46 @@ def intrusion(position, cands, points, velocities, radii, escape_time, out):
 
 
 @_jit
+def cost_terms(
+    vel, along_heading, along_goal, turn_sign, yaw_off, v_norm, max_speed, turn_scale,
+    speed_scale, half_turn, colregs_on, last_turn, depth_on, z0, zd, depth_now, depth_scale,
+    dt, g0, g1, last_side, out,
+):  # fmt: skip
+    """``CostSearch._terms`` per candidate, numpy's arithmetic in numpy's order (the
+    products with the heading and the goal direction come from numpy): rows progress,
+    turn, speed_change, pace, colregs, reversal, depth, side, _side of ``out``."""
+    for i in range(vel.shape[0]):
+        x, y, z = vel[i, 0], vel[i, 1], vel[i, 2]
+        speed = np.sqrt(x * x + y * y + z * z)
+        out[0, i] = 1.0 - along_goal[i] / max_speed
+        cos_turn = min(max(along_heading[i] / max(speed, 1e-12), -1.0), 1.0)
+        out[1, i] = np.arccos(cos_turn) / turn_scale
+        out[2, i] = abs(speed - v_norm) / speed_scale
+        out[3, i] = 1.0 - speed / max_speed
+        starboard = min(max(yaw_off[i] / half_turn, -1.0), 1.0)
+        out[4, i] = 0.5 * (1.0 - starboard) if colregs_on else 0.0
+        t = turn_sign[i]
+        out[5, i] = 1.0 if last_turn != 0 and t != 0 and t != last_turn else 0.0
+        out[6, i] = (abs(z0 + z * dt - zd) - depth_now) / depth_scale if depth_on else 0.0
+        cross_z = g0 * y - g1 * x
+        side = np.sign(cross_z) if abs(cross_z) > 1e-6 * max(speed, 1e-9) else 0.0
+        out[7, i] = 1.0 if last_side != 0 and side != 0 and side != last_side else 0.0
+        out[8, i] = side
+
+
+@_jit
+def clear_of_surface(vel, z0, dt, max_turn_rate, top, out):
+    """``CostSearch._clear_of_surface`` per candidate, in numpy's order of operations."""
+    for i in range(vel.shape[0]):
+        x, y, z = vel[i, 0], vel[i, 1], vel[i, 2]
+        speed = max(np.sqrt(x * x + y * y + z * z), 1e-12)
+        climb = max(-z, 0.0)
+        level_time = np.arcsin(min(max(climb / speed, 0.0), 1.0)) / max_turn_rate
+        z_end = z0 - climb * (dt + level_time)
+        out[i] = z_end >= top or (climb == 0.0 and z0 < top)
+
+
+@_jit
 def bounds(points):
     """The (3,) minimum and maximum of (n, 3) points, in one pass."""
     low = points[0].copy()

@@ -85,6 +85,8 @@ from evade3d.control.search import (
 from evade3d.control.situation import Decision, Situation
 from evade3d.geometry import FloatArray, rot_yaw_pitch
 
+# the per-candidate terms in the order ``CostSearch._terms`` returns them
+_TERMS = tuple("progress turn speed_change pace colregs reversal depth side _side".split())
 _CHUNK_ELEMENTS = 32_768  # candidate-point pairs per numpy batch: small enough for the cache
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
 ESCAPE_STEPS = 3  # steps ahead in which an unsafe candidate's intrusion is weighed first
@@ -463,11 +465,18 @@ class CostSearch:
         floor = s.config.min_depth
         if floor is None:
             return np.ones(len(vel), dtype=bool)
+        top = floor + s.safety_radius
+        if s.config.implementation == "compiled":
+            from evade3d.control import _kernels
+
+            out = np.empty(len(vel), dtype=bool)
+            z0, rate = float(s.position[2]), float(s.limits.max_turn_rate)
+            _kernels.clear_of_surface(vel, z0, float(s.dt), rate, float(top), out)
+            return out
         speed = np.maximum(np.linalg.norm(vel, axis=1), 1e-12)
         climb = np.maximum(-vel[:, 2], 0.0)  # m/s upward (z down)
         level_time = np.arcsin(np.clip(climb / speed, 0.0, 1.0)) / s.limits.max_turn_rate
         z_end = s.position[2] - climb * (s.dt + level_time)
-        top = floor + s.safety_radius
         return (z_end >= top) | ((climb == 0.0) & (s.position[2] < top))
 
     @staticmethod
@@ -491,9 +500,27 @@ class CostSearch:
         lim = s.limits
         g = s.goal - s.position
         g_hat = g / max(np.linalg.norm(g), 1e-9)
-        speed = np.linalg.norm(vel, axis=1)
         v_norm = float(np.linalg.norm(s.velocity))
         h = s.velocity / v_norm if v_norm > 0 else g_hat
+        moving = len(s.points) and bool(
+            (np.linalg.norm(s.point_velocities, axis=1) > MOVING_SPEED).any()
+        )
+        turn_sign = _turn_sign(yaw_off)
+        if s.config.implementation == "compiled":
+            from evade3d.control import _kernels
+
+            out = np.empty((len(_TERMS), len(vel)))
+            z0, zd = float(s.position[2]), s.designated_depth
+            _kernels.cost_terms(
+                vel, vel @ h, vel @ g_hat, turn_sign, yaw_off, v_norm, float(lim.max_speed),
+                max(s.turn_limit, 1e-12), max(lim.max_accel * s.dt, 1e-12),
+                0.5 * s.turn_limit, bool(moving and goal_conflicts), float(self._turn),
+                zd is not None, z0, float(zd or 0.0), abs(z0 - (zd or 0.0)),
+                float(lim.max_speed * s.dt), float(s.dt), float(g_hat[0]), float(g_hat[1]),
+                float(self._side), out,
+            )  # fmt: skip
+            return dict(zip(_TERMS, out, strict=True))
+        speed = np.linalg.norm(vel, axis=1)
         cos_turn = np.clip(vel @ h / np.maximum(speed, 1e-12), -1.0, 1.0)
         terms = {
             "progress": 1.0 - vel @ g_hat / lim.max_speed,
@@ -501,15 +528,11 @@ class CostSearch:
             "speed_change": np.abs(speed - v_norm) / max(lim.max_accel * s.dt, 1e-12),
             "pace": 1.0 - speed / lim.max_speed,
         }
-        moving = len(s.points) and bool(
-            (np.linalg.norm(s.point_velocities, axis=1) > MOVING_SPEED).any()
-        )
         # 0 for a starboard turn of at least α·dt/2, 1/2 straight or pitch only, 1 port
         starboard = np.clip(yaw_off / (0.5 * s.turn_limit), -1.0, 1.0)
         terms["colregs"] = (
             0.5 * (1.0 - starboard) if moving and goal_conflicts else np.zeros(len(vel))
         )
-        turn_sign = _turn_sign(yaw_off)
         terms["reversal"] = (
             ((turn_sign != 0) & (turn_sign != self._turn)).astype(float)
             if self._turn
