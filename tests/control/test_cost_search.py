@@ -9,6 +9,7 @@ from evade3d.control.cost_search import (
     CostSearch,
     CostWeights,
     conflict_times,
+    first_two,
     near_term_intrusion,
     representatives,
 )
@@ -105,6 +106,20 @@ def test_compiled_terms_and_surface_test_are_numpys_exactly():
         for k in numpy_terms:
             np.testing.assert_array_equal(compiled_terms[k], numpy_terms[k], err_msg=k)
         np.testing.assert_array_equal(compiled_clear, numpy_clear)
+
+
+def test_first_two_are_lexsorts_first_two():
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        n = int(rng.integers(1, 12))
+        keys = [rng.random(n) < 0.5]
+        for _ in range(int(rng.integers(0, 4))):
+            k = rng.integers(-2, 3, size=n).astype(float)  # ties
+            k[rng.random(n) < 0.2] = np.nan
+            k[k == 0] *= rng.choice([-1.0, 1.0], size=int((k == 0).sum()))  # -0.0 and 0.0
+            keys.append(k)
+        order = np.lexsort((np.arange(n), *keys[::-1]))
+        assert first_two(tuple(keys)) == (order[0], order[1] if n > 1 else order[0])
 
 
 def test_free_water_takes_the_goal_command():

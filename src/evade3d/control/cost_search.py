@@ -246,6 +246,27 @@ def _directions(turn_limit: float, grid: int) -> DirectionGrid:
     return direction_grid(offsets, offsets, turn_limit)
 
 
+def first_two(keys: tuple[np.ndarray, ...]) -> tuple[int, int]:
+    """The first two rows in lexicographic order of ``keys`` (most significant first, then
+    the row index; NaN after every number), as ``np.lexsort`` ranks them, without sorting
+    every row. One row: that row twice."""
+    rows = np.arange(len(keys[0]))
+    first = _first(keys, rows)
+    rest = np.delete(rows, first)
+    return first, _first(keys, rest) if len(rest) else first
+
+
+def _first(keys: tuple[np.ndarray, ...], rows: np.ndarray) -> int:
+    for key in keys:
+        if len(rows) == 1:
+            break
+        values = key[rows]
+        number = values == values
+        if number.any():  # else all NaN: all tie
+            rows = rows[values == values[number].min()]
+    return int(rows[0])
+
+
 def _turn_sign(yaw_offset: FloatArray | float) -> FloatArray:
     """+1 right, −1 left, 0 for a yaw offset within 1e-6 rad of none."""
     return np.sign(np.round(yaw_offset, 6))
@@ -335,10 +356,10 @@ class CostSearch:
                 s, vel, np.array([0]), (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
             )
         if safe.any():
-            order = np.lexsort((np.arange(n), cost, ~safe))
-            if nothing_seen:
-                order = np.concatenate([[0], order[order != 0]])
-            branch = "goal" if safe[0] and order[0] == 0 else "cost"
+            best, runner = first_two((~safe, cost))
+            if nothing_seen:  # the goal command first
+                best, runner = 0, best if best != 0 else runner
+            branch = "goal" if safe[0] and best == 0 else "cost"
         else:  # least intrusion in the next steps, then the most time, then the cost
             # without a safe candidate the ranking decides where the vehicle goes: every
             # candidate, against a four times finer cloud
@@ -360,20 +381,18 @@ class CostSearch:
                 s.position, vel, *hard, ESCAPE_STEPS * s.dt, compiled=compiled
             )
             t_rank = np.round(np.minimum(ttc, s.horizon), 6)
-            order = np.lexsort(
+            best, runner = first_two(
                 (
-                    every,
-                    cost,
-                    -np.round(margin, 6),
-                    -t_rank,
-                    np.round(intrusion, 3),
-                    np.round(hard_intrusion, 3),
-                    ~under,
                     ~wet,
+                    ~under,
+                    np.round(hard_intrusion, 3),
+                    np.round(intrusion, 3),
+                    -t_rank,
+                    -np.round(margin, 6),
+                    cost,
                 )
             )
             branch = "fallback"
-        best, runner = int(order[0]), int(order[1]) if len(order) > 1 else int(order[0])
         side = int(terms["_side"][best])
         if branch == "goal":
             self._side = 0  # not avoiding: forget the side
