@@ -8,6 +8,7 @@ from evade3d.control.controller import Evader
 from evade3d.control.cost_search import (
     CostSearch,
     CostWeights,
+    _lowest,
     conflict_times,
     first_two,
     near_term_intrusion,
@@ -120,6 +121,17 @@ def test_first_two_are_lexsorts_first_two():
             keys.append(k)
         order = np.lexsort((np.arange(n), *keys[::-1]))
         assert first_two(tuple(keys)) == (order[0], order[1] if n > 1 else order[0])
+
+
+def test_lowest_are_the_first_rows_of_a_stable_sort():
+    rng = np.random.default_rng(6)
+    for _ in range(500):
+        n = int(rng.integers(1, 40))
+        values = rng.integers(-3, 4, size=n).astype(float)  # ties
+        k = int(rng.integers(1, n + 2))
+        want = np.zeros(n, dtype=bool)
+        want[np.argsort(values, kind="stable")[:k]] = True
+        np.testing.assert_array_equal(_lowest(values, k), want)
 
 
 def test_free_water_takes_the_goal_command():

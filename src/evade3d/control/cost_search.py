@@ -246,6 +246,16 @@ def _directions(turn_limit: float, grid: int) -> DirectionGrid:
     return direction_grid(offsets, offsets, turn_limit)
 
 
+def _lowest(values: FloatArray, k: int) -> np.ndarray:
+    """(n,) bool: the k rows first in order of ``values``, ties by the row index."""
+    if k >= len(values):
+        return np.ones(len(values), dtype=bool)
+    kth = np.partition(values, k - 1)[k - 1]
+    out = values < kth
+    out[np.flatnonzero(values == kth)[: k - np.count_nonzero(out)]] = True
+    return out
+
+
 def first_two(keys: tuple[np.ndarray, ...]) -> tuple[int, int]:
     """The first two rows in lexicographic order of ``keys`` (most significant first, then
     the row index; NaN after every number), as ``np.lexsort`` ranks them, without sorting
@@ -334,10 +344,11 @@ class CostSearch:
         pts, pvel, prad = representatives(
             s.points, s.point_velocities, s.point_radii, self.max_representatives
         )
-        by_bound = np.arange(n) if s.explain else np.lexsort((np.arange(n), bound))
+        taken = np.zeros(n, dtype=bool)
         lo, batch = 0, n if s.explain else _FIRST_BATCH
         while lo < n:
-            rows = by_bound[lo : lo + batch]
+            rows = np.flatnonzero(_lowest(bound, lo + batch) & ~taken)  # the next batch
+            taken[rows] = True
             rows = rows[under[rows]]
             safe[rows] = s.checker.safe_mask(vel[rows])
             self._score(
@@ -347,7 +358,7 @@ class CostSearch:
             found = cost[safe]
             if lo < n and len(found) >= 2:
                 runner_cost = np.partition(found, 1)[1]
-                if bound[by_bound[lo]] > runner_cost + 1e-9:
+                if bound[~taken].min() > runner_cost + 1e-9:
                     break
         nothing_seen = goal_safe and not len(s.points)
         if nothing_seen:  # the goal-seeking law (Eq. 22), as in the paper
