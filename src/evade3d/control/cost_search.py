@@ -262,7 +262,7 @@ def first_two(keys: tuple[np.ndarray, ...]) -> tuple[int, int]:
     every row. One row: that row twice."""
     rows = np.arange(len(keys[0]))
     first = _first(keys, rows)
-    rest = np.delete(rows, first)
+    rest = rows[rows != first]
     return first, _first(keys, rest) if len(rest) else first
 
 
@@ -270,10 +270,10 @@ def _first(keys: tuple[np.ndarray, ...], rows: np.ndarray) -> int:
     for key in keys:
         if len(rows) == 1:
             break
-        values = key[rows]
-        number = values == values
-        if number.any():  # else all NaN: all tie
-            rows = rows[values == values[number].min()]
+        values = key if len(rows) == len(key) else key[rows]
+        least = np.fmin.reduce(values)  # NaN only if all are
+        if least == least:
+            rows = rows[values == least]
     return int(rows[0])
 
 
