@@ -109,6 +109,39 @@ def test_compiled_terms_and_surface_test_are_numpys_exactly():
         np.testing.assert_array_equal(compiled_clear, numpy_clear)
 
 
+def test_compiled_score_is_compiled_conflict_times_with_numpys_cost():
+    rng = np.random.default_rng(7)
+    cfg = CFG.model_copy(update={"implementation": "compiled"})
+    for _ in range(100):
+        n = int(rng.integers(1, 60))
+        pts = Q + rng.uniform(-100, 100, size=(n, 3))
+        vo = rng.normal(size=(n, 3)) * rng.uniform(0, 2)
+        radii = rng.uniform(5, 12, size=n)
+        v = rng.normal(size=3) * 6
+        s = make_situation(Q, v, GOAL, pts, vo, radii, LIM, cfg, safety_radius=5.0)
+        search = CostSearch()
+        vel, yaw_off, _ = search.candidates(s)
+        terms = search._terms(s, vel, yaw_off, True)
+        terms["clearance"] = np.full(len(vel), np.nan)
+        rows = np.flatnonzero(rng.random(len(vel)) < 0.3)
+        out = tuple(np.full(len(vel), np.nan) for _ in range(3))
+        cost = np.full(len(vel), np.nan)
+        search._score(s, vel, rows, (pts, vo, radii), terms, cost, out)
+        ttc, margin, intrusion = conflict_times(
+            Q, vel[rows], pts, vo, radii, s.horizon, 3.0, compiled=True
+        )
+        clearance = np.clip(1.0 - margin / radii.min(), 0.0, None)
+        want = sum(
+            wk * (clearance if k == "clearance" else terms[k][rows]) for k, wk in search._weighted
+        )
+        for got, expected in zip(
+            (out[0][rows], out[1][rows], out[2][rows], terms["clearance"][rows], cost[rows]),
+            (ttc, margin, intrusion, clearance, want),
+            strict=True,
+        ):
+            np.testing.assert_array_equal(got, expected)
+
+
 def test_first_two_are_lexsorts_first_two():
     rng = np.random.default_rng(5)
     for _ in range(2000):

@@ -132,6 +132,33 @@ def conflict_times(
 
 
 @_jit
+def score(
+    position, vel, rows, points, velocities, radii, horizon, escape_time, r_min, weights,
+    terms, clearance_row, ttc, margin, intrusion, cost,
+):  # fmt: skip
+    """``CostSearch._score`` of the candidates ``rows`` with points: ``conflict_times``,
+    then clearance and J as numpy computes them (the terms summed in J's order), in place."""
+    m = rows.shape[0]
+    cands = np.empty((m, 3))
+    for a in range(m):
+        for k in range(3):
+            cands[a, k] = vel[rows[a], k]
+    t = np.empty(m)
+    d = np.empty(m)
+    q = np.empty(m)
+    conflict_times(position, cands, points, velocities, radii, horizon, escape_time, t, d, q)
+    clearance = terms[clearance_row]
+    for a in range(m):
+        i = rows[a]
+        ttc[i], margin[i], intrusion[i] = t[a], d[a], q[a]
+        clearance[i] = max(1.0 - d[a] / r_min, 0.0)
+        total = 0.0
+        for k in range(len(weights)):
+            total += weights[k] * terms[k][i]
+        cost[i] = total
+
+
+@_jit
 def intrusion(position, cands, points, velocities, radii, escape_time, out):
     """``conflict_times``'s intrusion alone (the same arithmetic, so the same bits)."""
     c0 = np.ascontiguousarray(cands[:, 0])

@@ -290,6 +290,8 @@ class CostSearch:
     ) -> None:
         self.weights = weights or CostWeights()
         self._weighted = tuple(asdict(self.weights).items())  # (term, weight), J's order
+        self._weights = np.array([wk for _, wk in self._weighted], dtype=float)
+        self._clearance_row = [k for k, _ in self._weighted].index("clearance")
         self.max_representatives = max_representatives
         self._side = 0  # +1 starboard, −1 port, 0 none
         self._turn = 0  # sign of the last avoiding step's yaw offset: +1 right, −1 left
@@ -479,6 +481,25 @@ class CostSearch:
         if len(rows) == 0:
             return
         ttc, margin, intrusion = out
+        if s.config.implementation == "compiled" and len(s.points):
+            from evade3d.control import _kernels
+
+            _kernels.score(
+                *(np.ascontiguousarray(a, dtype=float) for a in (s.position, vel)),
+                rows,
+                *(np.ascontiguousarray(a, dtype=float) for a in reps),
+                float(s.horizon),
+                float(ESCAPE_STEPS * s.dt),
+                float(s.point_radii.min()),
+                self._weights,
+                tuple(terms[k] for k, _ in self._weighted),
+                self._clearance_row,
+                ttc,
+                margin,
+                intrusion,
+                cost,
+            )
+            return
         ttc[rows], margin[rows], intrusion[rows] = self._conflicts(s, vel[rows], reps)
         if len(s.points):
             terms["clearance"][rows] = np.clip(1.0 - margin[rows] / s.point_radii.min(), 0.0, None)
