@@ -95,10 +95,9 @@ def grid_candidates(
     """R(ψ, θ)·R(θ0)·R(ψ0)·(v0, 0, 0) for every speed and kept pair of ``grid``, in loop
     order (speed outermost)."""
     dirs = (grid.local @ rot_yaw_pitch(psi, theta).T)[grid.keep]
-    sp = np.repeat(speed_values, len(dirs))
     return CandidateSet(
-        velocities=sp[:, None] * np.tile(dirs, (len(speed_values), 1)),
-        speed=sp,
+        velocities=(speed_values[:, None, None] * dirs).reshape(-1, 3),
+        speed=np.repeat(speed_values, len(dirs)),
         yaw_offset=np.tile(grid.yaw_offset, len(speed_values)),
         pitch_offset=np.tile(grid.pitch_offset, len(speed_values)),
     )
