@@ -79,7 +79,7 @@ def test_near_term_intrusion_is_conflict_times_intrusion_exactly(compiled):
         np.testing.assert_array_equal(got, want)
 
 
-def test_compiled_terms_and_surface_test_are_numpys_exactly():
+def test_compiled_terms_bound_and_surface_test_are_numpys_exactly():
     rng = np.random.default_rng(4)
     for trial in range(300):
         n = int(rng.integers(0, 30))
@@ -101,8 +101,10 @@ def test_compiled_terms_and_surface_test_are_numpys_exactly():
         for impl in ("fast", "compiled"):
             si = dataclasses.replace(s, config=cfg.model_copy(update={"implementation": impl}))
             terms = search._terms(si, vel, yaw_off, bool(trial % 3))
-            results.append((terms, search._clear_of_surface(si, vel)))
-        (numpy_terms, numpy_clear), (compiled_terms, compiled_clear) = results
+            bound = search._bound(si, {**terms, "clearance": np.full(len(vel), np.nan)})
+            results.append((terms, search._clear_of_surface(si, vel), bound))
+        (numpy_terms, numpy_clear, numpy_bound), (compiled_terms, compiled_clear, bound) = results
+        np.testing.assert_array_equal(bound, numpy_bound)
         assert list(compiled_terms) == list(numpy_terms)
         for k in numpy_terms:
             np.testing.assert_array_equal(compiled_terms[k], numpy_terms[k], err_msg=k)

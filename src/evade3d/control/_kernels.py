@@ -132,6 +132,17 @@ def conflict_times(
 
 
 @_jit
+def cost_bound(weights, terms, skip, out):
+    """J without the term ``skip``, per candidate, summed in J's order as numpy sums it."""
+    out[:] = 0.0
+    for k in range(len(weights)):  # term by term: each candidate's sum in J's order
+        if k != skip:
+            term = terms[k]
+            for i in range(out.shape[0]):
+                out[i] += weights[k] * term[i]
+
+
+@_jit
 def score(
     position, vel, rows, points, velocities, radii, horizon, escape_time, r_min, weights,
     terms, clearance_row, ttc, margin, intrusion, cost,
@@ -152,10 +163,11 @@ def score(
         i = rows[a]
         ttc[i], margin[i], intrusion[i] = t[a], d[a], q[a]
         clearance[i] = max(1.0 - d[a] / r_min, 0.0)
-        total = 0.0
-        for k in range(len(weights)):
-            total += weights[k] * terms[k][i]
-        cost[i] = total
+        cost[i] = 0.0
+    for k in range(len(weights)):  # term by term: each candidate's sum in J's order
+        term = terms[k]
+        for a in range(m):
+            cost[rows[a]] += weights[k] * term[rows[a]]
 
 
 @_jit

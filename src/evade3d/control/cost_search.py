@@ -338,10 +338,10 @@ class CostSearch:
         # every term but clearance is known before any point is looked at, and
         # clearance >= 0: candidates are checked in order of that lower bound on J, and
         # the search stops once the bound exceeds the runner-up's cost
-        bound = sum(wk * terms[k] for k, wk in self._weighted if k != "clearance")
+        terms["clearance"] = np.full(n, np.nan)
+        bound = self._bound(s, terms)
         safe = np.zeros(n, dtype=bool)
         ttc, margin, intrusion = (np.full(n, np.nan) for _ in range(3))
-        terms["clearance"] = np.full(n, np.nan)
         cost = np.full(n, np.nan)
         pts, pvel, prad = representatives(
             s.points, s.point_velocities, s.point_radii, self.max_representatives
@@ -466,6 +466,17 @@ class CostSearch:
         return conflict_times(
             s.position, vel, *reps, s.horizon, ESCAPE_STEPS * s.dt, compiled=compiled
         )
+
+    def _bound(self, s: Situation, terms: dict[str, FloatArray]) -> FloatArray:
+        """J without its clearance term, per candidate (a lower bound on J)."""
+        if s.config.implementation == "compiled":
+            from evade3d.control import _kernels
+
+            out = np.empty(len(terms["clearance"]))
+            weighted = tuple(terms[k] for k, _ in self._weighted)
+            _kernels.cost_bound(self._weights, weighted, self._clearance_row, out)
+            return out
+        return sum(wk * terms[k] for k, wk in self._weighted if k != "clearance")
 
     def _score(
         self,
