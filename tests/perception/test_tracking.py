@@ -301,12 +301,14 @@ def test_field_of_view_compiled_equals_the_sonar():
 @pytest.mark.parametrize("shape", ["blob", "cylinder", "flat", "lattice"])
 def test_grid_nearest_equals_the_k_d_tree_with_a_bound(shape):
     """Clouds spread in 3D, on a surface, on a plane (one flat axis), and on a lattice
-    (equal distances: then the distances only); queries inside and far outside."""
+    (equal distances: then the distances only); queries inside and far outside (a scan
+    of every row up to ``FAR_ROWS`` points, the shells beyond)."""
     from evade3d.perception._kernels import grid_nearest
 
     rng = np.random.default_rng(["blob", "cylinder", "flat", "lattice"].index(shape))
-    for _ in range(40):
+    for trial in range(40):
         m, n, k = (int(x) for x in rng.integers((1, 1, 1), (400, 300, 20)))
+        m = 1500 if trial < 3 else m  # above FAR_ROWS: far queries walk the shells too
         if shape == "blob":
             ref = rng.normal(0.0, 10.0, (m, 3))
         elif shape == "cylinder":

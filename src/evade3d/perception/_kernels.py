@@ -37,7 +37,9 @@ import numba
 import numpy as np
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False)
-CELLS_PER_POINT = 0.5
+CELLS_PER_POINT = 0.5  # grid_nearest's grid: cells per reference point
+FAR_CELLS, FAR_ROWS = 2.0, 1024  # grid_nearest: a query this many cells outside a grid of
+# at most that many points scans them all (about as fast as a k-d tree, measured)
 
 
 @_jit
@@ -709,7 +711,7 @@ def grid_nearest(ref, query, k, upper):
     ``upper`` left out (inf, index m); indices the lower first among equal distances (as
     ``nearest``). Each query visits the grid's cells in shells of growing Chebyshev
     radius s around its own (clamped into the grid) and stops once the cells outside the
-    shell, all beyond its faces, cannot hold a nearer point."""
+    shell, in the slabs of the grid beside it, cannot hold a nearer point."""
     n, m = query.shape[0], ref.shape[0]
     dist = np.full((n, k), np.inf)
     idx = np.full((n, k), m, dtype=np.int64)
@@ -720,8 +722,15 @@ def grid_nearest(ref, query, k, upper):
     # cells were found by rounded divisions: a point may sit this far outside its own
     margin = 1e-6 * side + 1e-12 * (np.abs(lo).max() + dims.max() * side)
     bd, bi = np.empty(k), np.empty(k, dtype=np.int64)  # this query's nearest so far
+    top = lo + dims * side
+    outside = np.empty(3)
     for i in range(n):
-        q0, q1, q2 = query[i, 0], query[i, 1], query[i, 2]
+        q = query[i]
+        q0, q1, q2 = q[0], q[1], q[2]
+        for a in range(3):  # how far q lies outside the grid along each axis
+            outside[a] = max(lo[a] - q[a], q[a] - top[a], 0.0)
+        o0, o1, o2 = outside[0] ** 2, outside[1] ** 2, outside[2] ** 2
+        others = (o1 + o2, o0 + o2, o0 + o1)
         h0 = min(max(int(math.floor((q0 - lo[0]) / side)), 0), dims[0] - 1)
         h1 = min(max(int(math.floor((q1 - lo[1]) / side)), 0), dims[1] - 1)
         h2 = min(max(int(math.floor((q2 - lo[2]) / side)), 0), dims[2] - 1)
@@ -729,6 +738,7 @@ def grid_nearest(ref, query, k, upper):
         bi[:] = m
         worst = min(np.inf, ub2)  # squared: what a point must beat to get in
         s = 0
+        far = m <= FAR_ROWS and o0 + o1 + o2 > (FAR_CELLS * side) ** 2  # scan every row
         while True:
             x0, x1 = max(h0 - s, 0), min(h0 + s, dims[0] - 1)
             y0, y1 = max(h1 - s, 0), min(h1 + s, dims[1] - 1)
@@ -741,8 +751,9 @@ def grid_nearest(ref, query, k, upper):
                     for z in range(z0, z1 + 1, step):
                         if inner and abs(z - h2) < s:
                             continue
-                        for t in range(start[row + z], start[row + z + 1]):
-                            r = order[t]
+                        slots = (0, m) if far else (start[row + z], start[row + z + 1])
+                        for t in range(slots[0], slots[1]):
+                            r = t if far else order[t]
                             a, b, c = q0 - ref[r, 0], q1 - ref[r, 1], q2 - ref[r, 2]
                             d = a * a + b * b + c * c
                             if d > worst or (d == worst and (d == ub2 or r >= bi[k - 1])):
@@ -753,22 +764,20 @@ def grid_nearest(ref, query, k, upper):
                                 u -= 1
                             bd[u], bi[u] = d, r
                             worst = min(bd[k - 1], ub2)
-            gap = np.inf  # from q to the nearest side of the shell with cells beyond it
-            if x0 > 0:
-                gap = min(gap, q0 - (lo[0] + x0 * side))
-            if y0 > 0:
-                gap = min(gap, q1 - (lo[1] + y0 * side))
-            if z0 > 0:
-                gap = min(gap, q2 - (lo[2] + z0 * side))
-            if x1 < dims[0] - 1:
-                gap = min(gap, lo[0] + (x1 + 1) * side - q0)
-            if y1 < dims[1] - 1:
-                gap = min(gap, lo[1] + (y1 + 1) * side - q1)
-            if z1 < dims[2] - 1:
-                gap = min(gap, lo[2] + (z1 + 1) * side - q2)
-            if gap == np.inf:
-                break  # the shell covers the grid
-            gap = max(gap - margin, 0.0)
+            # the unvisited cells lie in up to six slabs of the grid beside the shell:
+            # q's distance to the nearest slab bounds theirs from below
+            gap2 = np.inf
+            for a, lo_cell, hi_cell in ((0, x0, x1), (1, y0, y1), (2, z0, z1)):
+                rest = others[a]  # the other axes: how far outside the grid q is
+                if lo_cell > 0:
+                    d = max(lo[a] - q[a], q[a] - (lo[a] + lo_cell * side), 0.0)
+                    gap2 = min(gap2, rest + d * d)
+                if hi_cell < dims[a] - 1:
+                    d = max(q[a] - top[a], lo[a] + (hi_cell + 1) * side - q[a], 0.0)
+                    gap2 = min(gap2, rest + d * d)
+            if far or gap2 == np.inf:
+                break  # every row seen, or the shell covers the grid
+            gap = max(math.sqrt(gap2) - margin, 0.0)
             if gap * gap > worst or gap * gap >= ub2:
                 break
             s += 1
