@@ -209,8 +209,7 @@ def cost_terms(
         x, y, z = vel[i, 0], vel[i, 1], vel[i, 2]
         speed = np.sqrt(x * x + y * y + z * z)
         out[0, i] = 1.0 - along_goal[i] / max_speed
-        cos_turn = min(max(along_heading[i] / max(speed, 1e-12), -1.0), 1.0)
-        out[1, i] = np.arccos(cos_turn) / turn_scale
+        out[1, i] = min(max(along_heading[i] / max(speed, 1e-12), -1.0), 1.0)  # cos(turn)
         out[2, i] = abs(speed - v_norm) / speed_scale
         out[3, i] = 1.0 - speed / max_speed
         starboard = min(max(yaw_off[i] / half_turn, -1.0), 1.0)
@@ -222,6 +221,8 @@ def cost_terms(
         side = np.sign(cross_z) if abs(cross_z) > 1e-6 * max(speed, 1e-9) else 0.0
         out[7, i] = 1.0 if last_side != 0 and side != 0 and side != last_side else 0.0
         out[8, i] = side
+    for i in range(vel.shape[0]):  # apart: the loop above runs on SIMD lanes
+        out[1, i] = np.arccos(out[1, i]) / turn_scale
 
 
 @_jit
@@ -231,7 +232,9 @@ def clear_of_surface(vel, z0, dt, max_turn_rate, top, out):
         x, y, z = vel[i, 0], vel[i, 1], vel[i, 2]
         speed = max(np.sqrt(x * x + y * y + z * z), 1e-12)
         climb = max(-z, 0.0)
-        level_time = np.arcsin(min(max(climb / speed, 0.0), 1.0)) / max_turn_rate
+        level_time = 0.0  # arcsin(0)
+        if climb > 0.0:
+            level_time = np.arcsin(min(max(climb / speed, 0.0), 1.0)) / max_turn_rate
         z_end = z0 - climb * (dt + level_time)
         out[i] = z_end >= top or (climb == 0.0 and z0 < top)
 
