@@ -188,9 +188,10 @@ def test_coarsest_voxels_are_the_doubling_loop_of_voxel_representatives():
         while len(voxel_representatives(pts, voxel)[0]) > most:
             voxel *= 2.0
         reps, inverse = voxel_representatives(pts, voxel)
-        got_voxel, got_reps, got_inverse = coarsest_voxels(pts, 0.5, most)
-        assert got_voxel == voxel
-        assert np.array_equal(got_reps, reps) and np.array_equal(got_inverse, inverse)
+        for compiled in (True, False):
+            got_voxel, got_reps, got_inverse = coarsest_voxels(pts, 0.5, most, compiled)
+            assert got_voxel == voxel
+            assert np.array_equal(got_reps, reps) and np.array_equal(got_inverse, inverse)
 
 
 def test_same_surface_kernel_decides_as_the_literal_beta_rule():

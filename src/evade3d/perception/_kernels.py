@@ -667,6 +667,69 @@ def nearest(ref, query, k):
 
 
 @_jit
+def key_groups(key, most):
+    """Group of each of (n,) int64 ``key`` by hashing, groups in order of first
+    appearance: (count, ids (n,), first row of each group); count ``most`` + 1 as soon
+    as more than ``most`` keys differ (ids then incomplete)."""
+    n = key.shape[0]
+    size = 2
+    while size < 2 * min(n, most + 1):
+        size *= 2
+    slot_group = np.full(size, -1, dtype=np.int64)
+    firsts = np.empty(min(n, most + 1), dtype=np.int64)
+    ids = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        s = key[i]
+        s = (s ^ (s >> 29) ^ (s * 1000003)) & (size - 1)
+        while True:
+            g = slot_group[s]
+            if g < 0:
+                if count == most:
+                    return count + 1, ids, firsts
+                slot_group[s] = count
+                firsts[count] = i
+                ids[i] = count
+                count += 1
+                break
+            if key[firsts[g]] == key[i]:
+                ids[i] = g
+                break
+            s = (s + 1) & (size - 1)
+    return count, ids, firsts[:count]
+
+
+@_jit
+def coarsest_cells(points, voxel, most):
+    """``segmentation.coarsest_voxels``' loop: the cells ⌊(p − min) / voxel⌋ halved (and
+    ``voxel`` doubled) until at most ``most`` differ; (voxel, their keys, ``key_groups``
+    of them)."""
+    n = points.shape[0]
+    lo = np.empty(3)
+    for a in range(3):
+        lo[a] = points[:, a].min()
+    cell = np.empty((n, 3), dtype=np.int64)
+    for i in range(n):
+        for a in range(3):
+            cell[i, a] = int(math.floor((points[i, a] - lo[a]) / voxel))
+    key = np.empty(n, dtype=np.int64)
+    while True:
+        span = np.zeros(3, dtype=np.int64)
+        for i in range(n):
+            for a in range(3):
+                span[a] = max(span[a], cell[i, a] + 1)
+        for i in range(n):
+            key[i] = (cell[i, 0] * span[1] + cell[i, 1]) * span[2] + cell[i, 2]
+        count, ids, firsts = key_groups(key, most)
+        if count <= most:
+            return voxel, key, count, ids, firsts
+        for i in range(n):
+            for a in range(3):
+                cell[i, a] >>= 1
+        voxel *= 2.0
+
+
+@_jit
 def _grid_cells(ref, cells):
     """A uniform grid over ``ref`` (m, 3) of about ``cells`` cells: (lower corner, side,
     cells per axis, each cell's first slot in ``order``, ref rows in cell order)."""
@@ -887,6 +950,8 @@ def _warm_up() -> None:
     H = np.array([[0.0, 1.0, 0.0]])
     nearest(p, p, 2)
     grid_nearest(p, p, 2, np.inf)
+    key_groups(np.arange(4), 2)
+    coarsest_cells(p, 0.5, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     local_normals(p, p, np.ones(4), 2, np.zeros((4, 3)), 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)

@@ -97,12 +97,22 @@ def voxel_representatives(
 
 
 def coarsest_voxels(
-    points: FloatArray, voxel: float, most: int
+    points: FloatArray, voxel: float, most: int, compiled: bool = True
 ) -> tuple[float, NDArray[np.int64], NDArray[np.int64]]:
     """``voxel_representatives`` at ``voxel`` [m] doubled until at most ``most`` voxels
     remain: that edge and its (reps, inverse). The cells of each doubling are the first
     ones halved (⌊⌊x⌋ / 2⌋ = ⌊x / 2⌋, and halving is exact in floating point: the same
-    cells), counted on a sorted key; one ``np.unique``, at the last."""
+    cells). ``compiled``: the loop in numba, each doubling's voxels counted by hashing
+    (``_kernels.coarsest_cells``, stopping past ``most``; measured at 37,716 points:
+    1.3 against 9.0 ms), else counted on a sorted key, the last grouped by ``np.unique``."""
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        voxel, key, count, ids, firsts = _kernels.coarsest_cells(points, voxel, most)
+        order = np.argsort(key[firsts], kind="stable")  # np.unique's order: by key
+        rank = np.empty(count, dtype=np.int64)
+        rank[order] = np.arange(count)
+        return voxel, firsts[order], rank[ids]
     cell = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
     while True:
         key = _cell_key(cell)
