@@ -1,12 +1,15 @@
-"""The compiled steps of the moving-primitive fits equal the literal numpy ones."""
+"""The compiled steps of the moving-primitive fits equal the literal numpy ones; a set of
+moving planes counts only distinct faces."""
 
 import numpy as np
 
 from evade3d.perception.registration import (
     RANSAC_SAMPLES,
+    _distinct_faces,
     _four_point_samples,
     _moving_ball,
     _moving_plane,
+    _MovingPlane,
     _plane_irls,
     _planes,
     _ransac_plane,
@@ -183,3 +186,18 @@ def test_each_thread_draws_its_own_fixed_stream():
     expected = np.random.default_rng(0).random(3)
     for _, values in seen.values():
         np.testing.assert_array_equal(values, expected)
+
+
+def test_a_face_near_an_earlier_ones_direction_adds_none():
+    def face(normal):
+        n = np.asarray(normal, dtype=float)
+        return _MovingPlane(n / np.linalg.norm(n), 0.0, 0.0, 0.05, 1e-4, 3)
+
+    deg = np.deg2rad
+    front, side, top = face([0, 1, 0]), face([1, 0, 0]), face([0, 0, 1])
+    corner = face([np.sin(deg(23.0)), np.cos(deg(23.0)), 0])  # 23 deg off the front
+    oblique = face([np.sin(deg(40.0)), np.cos(deg(40.0)), 0])
+    assert _distinct_faces([front, corner]) == [front]
+    assert _distinct_faces([front, corner, side]) == [front, side]
+    assert _distinct_faces([front, side, top]) == [front, side, top]
+    assert _distinct_faces([front, oblique]) == [front, oblique]

@@ -236,20 +236,9 @@ def test_velocity_error_targets_on_scenarios(name):
         assert np.median(statics) <= 0.05, statics
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="found (issue 3), not fixed: paper-2 seed 11 along the default method's path "
-    "(since the reversal term, 4ef9518) attributes 5.30 m/s to 432 static points (median), "
-    "the issue's bound being 0.05 m/s; the other 19 seeds of 0-19 stay under 0.02. Cause: "
-    "at t = 18 s a 'planes' set took 7 points of the tunnel's corner in 3 pings for a second "
-    "face (normal 23 deg off the front face's, u = -2.7 m/s, sigma 0.02); through its 0.026 "
-    "rad tilt the filter moved the never-observed v_x to 4.2 m/s, and the inner wall's later "
-    "face (sigma 0.04 m/s) stayed below OBSERVABLE_FRACTION of the front face's information "
-    "for 11 pings. Tried: MIN_PLANE_POINTS pings for every further face fixes it but fails "
-    "test_wall_and_moving_box_in_one_ping_both_right and leaves moving-crossing-box without "
-    "estimates; span-of-normals observability moved the leak to v_z (6.6 m/s)",
-)
 def test_static_points_keep_no_speed_on_paper_2_seed_11():
+    # 5.30 m/s on 432 static points before registration._distinct_faces: a tunnel
+    # corner's 7 points taken for a second face 23 deg off the front face's
     from evade3d.scenario import load_scenario
 
     ep = simulate(load_scenario(SCENARIO_DIR / "paper-2.toml"), seed=11)

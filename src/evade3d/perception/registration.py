@@ -31,6 +31,13 @@ observe get no value at all (``kalman`` then leaves them at the prior).
     like the single plane; each gives n_i·v = u_i with its variance, and the stacked
     information Σ n_i n_iᵀ / σ_i² gives v along the span of the normals (two faces of a
     box: the horizontal; the vertical stays unobserved until a top or bottom is seen).
+    The span is that of the normals each counted once, and a face whose normal adds no
+    direction to the earlier faces' (``OBSERVABLE_FRACTION`` of Σ n nᵀ: within about
+    26°) gives none. Measured before, with the information's own eigenvalues: paper-2
+    seed 11, 7 points of a tunnel's corner in 3 pings made a second face 23° off the
+    front face's (u = −2.7 m/s, σ 0.02 m/s) and the inner wall's later face (σ 0.04 m/s)
+    stayed under ``OBSERVABLE_FRACTION`` of the front face's information (σ 0.005): a
+    false 5.3 m/s across the static walls for 11 pings.
     The set is accepted by the same residual rule as one primitive (the distance of
     every point to its nearest plane, ``_scale``: at least 90 % must fit). One face of
     the set must span ``MIN_CLOUDS`` pings; the others need ``FACE_PINGS`` (2) pings of
@@ -559,13 +566,12 @@ def _planes(
         return None
     dist = np.column_stack([pl.distance(p, tau) for pl in planes])
     scale = _scale(dist.min(axis=1), noise)
-    normals = np.array([pl.n for pl in planes])  # (k, 3)
-    weight = np.array([1.0 / pl.var_u for pl in planes])
+    faces = _distinct_faces(planes)
+    normals = np.array([pl.n for pl in faces])  # (k, 3)
+    weight = np.array([1.0 / pl.var_u for pl in faces])
     info = (normals * weight[:, None]).T @ normals
-    b = (normals * (weight * np.array([pl.u for pl in planes]))[:, None]).sum(axis=0)
-    lam, vec = _observable(info)
-    if not len(lam):
-        return None
+    b = (normals * (weight * np.array([pl.u for pl in faces]))[:, None]).sum(axis=0)
+    lam, vec = _face_directions(normals, info)
     velocity = prior + vec @ ((vec.T @ (b - info @ prior)) / lam)
     t0 = len(p) - len(newest)
     which = np.argmin(dist[t0:], axis=1)
@@ -576,7 +582,7 @@ def _planes(
         model="planes",
         scale=scale,
         points=len(p),
-        normals=normals[which],
+        normals=np.array([pl.n for pl in planes])[which],
     )
 
 
@@ -800,6 +806,26 @@ def _observable(info: FloatArray) -> tuple[FloatArray, FloatArray]:
     lam, vec = np.linalg.eigh(info)
     keep = lam > OBSERVABLE_FRACTION * max(float(np.trace(info)), 1e-12)
     return lam[keep], vec[:, keep]
+
+
+def _distinct_faces(planes: list[_MovingPlane]) -> list[_MovingPlane]:
+    """The faces, in the order found, that each add a direction to the earlier ones'
+    normals (``_observable``); the others lie too close to them to be another face."""
+    kept = planes[:1]
+    for pl in planes[1:]:
+        normals = np.array([f.n for f in [*kept, pl]])
+        if len(_observable(normals.T @ normals)[0]) == len(kept) + 1:
+            kept.append(pl)
+    return kept
+
+
+def _face_directions(normals: FloatArray, info: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Information eigenvalues and directions of a set of moving planes within the span
+    of their normals: ``_observable`` of Σ n nᵀ, each face counted once (how the faces
+    lie, not how precisely each was fitted)."""
+    _, span = _observable(normals.T @ normals)
+    lam, w = np.linalg.eigh(span.T @ info @ span)
+    return lam, span @ w
 
 
 def _observable_cov(cov: FloatArray) -> tuple[FloatArray, FloatArray]:
