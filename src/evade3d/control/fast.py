@@ -284,7 +284,7 @@ class _Octree:
         below: np.ndarray | None = None
         for depth in range(_MAX_LEVELS):
             key = code >> np.int64(3 * depth)
-            new = np.r_[True, (key[1:] != key[:-1]) | (group[1:] != group[:-1])]
+            new = np.concatenate(([True], (key[1:] != key[:-1]) | (group[1:] != group[:-1])))
             start = np.flatnonzero(new)
             levels.append(
                 _level(start, p, r, v, group_velocity[group[start]], horizon, below, stats)
@@ -304,7 +304,7 @@ def cell_stats(
     """(centre, slack ρ + ν·k_p·dt, r_min, r_max) of the cells starting at ``start``
     (sorted points p with radii r and velocities v; u the cells' velocities)."""
     n = len(p)
-    count = np.diff(np.r_[start, n])
+    count = np.diff(np.append(start, n))
     centre = np.add.reduceat(p, start, axis=0) / count[:, None]
     cell_of = np.repeat(np.arange(len(start)), count)
     spread = np.maximum.reduceat(np.linalg.norm(p - centre[cell_of], axis=1), start)
@@ -328,12 +328,12 @@ def _level(
     stats: Callable[..., tuple[FloatArray, FloatArray, FloatArray, FloatArray]],
 ) -> _Level:
     centre, slack, r_min, r_max = stats(start, p, r, v, u, horizon)
-    count = np.diff(np.r_[start, len(p)])
+    count = np.diff(np.append(start, len(p)))
     if below is None:
         child_first = child_count = np.zeros(len(start), dtype=np.int64)
     else:
         child_first = np.searchsorted(below, start)
-        child_count = np.diff(np.r_[child_first, len(below)])
+        child_count = np.diff(np.append(child_first, len(below)))
     return _Level(
         start=start,
         count=count,
