@@ -300,25 +300,29 @@ def nearest_to_centroid(points, ids, count):
         total[v, 1] += points[i, 1]
         total[v, 2] += points[i, 2]
         members[v] += 1.0
+    for v in range(count):  # the centroids, once (the same quotients)
+        total[v, 0] /= members[v]
+        total[v, 1] /= members[v]
+        total[v, 2] /= members[v]
     best = np.full(count, np.inf)
     keep = np.empty(count, dtype=np.int64)
     for i in range(points.shape[0]):
         v = ids[i]
-        d0 = points[i, 0] - total[v, 0] / members[v]
-        d1 = points[i, 1] - total[v, 1] / members[v]
-        d2 = points[i, 2] - total[v, 2] / members[v]
+        d0 = points[i, 0] - total[v, 0]
+        d1 = points[i, 1] - total[v, 1]
+        d2 = points[i, 2] - total[v, 2]
         off = d0 * d0 + d1 * d1 + d2 * d2
         if off < best[v]:
             best[v] = off
             keep[v] = i
-    spread = 0.0
+    spread2 = 0.0  # squared: sqrt is monotonic, so one root of the largest is the same
     for i in range(points.shape[0]):
         k = keep[ids[i]]
         d0 = points[i, 0] - points[k, 0]
         d1 = points[i, 1] - points[k, 1]
         d2 = points[i, 2] - points[k, 2]
-        spread = max(spread, np.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
-    return keep, spread
+        spread2 = max(spread2, d0 * d0 + d1 * d1 + d2 * d2)
+    return keep, np.sqrt(spread2)
 
 
 @_jit
