@@ -31,13 +31,16 @@ observe get no value at all (``kalman`` then leaves them at the prior).
     like the single plane; each gives n_i·v = u_i with its variance, and the stacked
     information Σ n_i n_iᵀ / σ_i² gives v along the span of the normals (two faces of a
     box: the horizontal; the vertical stays unobserved until a top or bottom is seen).
-    The span is that of the normals each counted once, and a face whose normal adds no
-    direction to the earlier faces' (``OBSERVABLE_FRACTION`` of Σ n nᵀ: within about
-    26°) gives none. Measured before, with the information's own eigenvalues: paper-2
-    seed 11, 7 points of a tunnel's corner in 3 pings made a second face 23° off the
-    front face's (u = −2.7 m/s, σ 0.02 m/s) and the inner wall's later face (σ 0.04 m/s)
-    stayed under ``OBSERVABLE_FRACTION`` of the front face's information (σ 0.005): a
-    false 5.3 m/s across the static walls for 11 pings.
+    A face whose normal adds no direction to the earlier faces' (``OBSERVABLE_FRACTION``
+    of Σ n nᵀ, each normal counted once: within about 26°) is not another face of the
+    body and gives no constraint; a set left with one face is no set (the single plane
+    was tried). Measured before: paper-2 seed 11, 7 points of a tunnel's corner in 3
+    pings made a second face 23° off the front face's (u = −2.7 m/s, σ 0.02 m/s), whose
+    tilted stacked normal put 4.2 m/s into the filter's never-observed v_x, and the
+    inner wall's face (σ 0.04 m/s) stayed under ``OBSERVABLE_FRACTION`` of the front
+    face's information for 11 pings: a false 5.3 m/s on the static walls. Counting
+    each normal once for the observable directions too let bogus faces in (a window
+    jamb's σ 0.04 m/s face at 2.1 m/s: a collision in 200 ``gap`` episodes).
     The set is accepted by the same residual rule as one primitive (the distance of
     every point to its nearest plane, ``_scale``: at least 90 % must fit). One face of
     the set must span ``MIN_CLOUDS`` pings; the others need ``FACE_PINGS`` (2) pings of
@@ -567,11 +570,15 @@ def _planes(
     dist = np.column_stack([pl.distance(p, tau) for pl in planes])
     scale = _scale(dist.min(axis=1), noise)
     faces = _distinct_faces(planes)
+    if len(faces) < 2:
+        return None  # one face in the end: ``_plane``'s, already tried
     normals = np.array([pl.n for pl in faces])  # (k, 3)
     weight = np.array([1.0 / pl.var_u for pl in faces])
     info = (normals * weight[:, None]).T @ normals
     b = (normals * (weight * np.array([pl.u for pl in faces]))[:, None]).sum(axis=0)
-    lam, vec = _face_directions(normals, info)
+    lam, vec = _observable(info)
+    if not len(lam):
+        return None
     velocity = prior + vec @ ((vec.T @ (b - info @ prior)) / lam)
     t0 = len(p) - len(newest)
     which = np.argmin(dist[t0:], axis=1)
@@ -817,15 +824,6 @@ def _distinct_faces(planes: list[_MovingPlane]) -> list[_MovingPlane]:
         if len(_observable(normals.T @ normals)[0]) == len(kept) + 1:
             kept.append(pl)
     return kept
-
-
-def _face_directions(normals: FloatArray, info: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Information eigenvalues and directions of a set of moving planes within the span
-    of their normals: ``_observable`` of Σ n nᵀ, each face counted once (how the faces
-    lie, not how precisely each was fitted)."""
-    _, span = _observable(normals.T @ normals)
-    lam, w = np.linalg.eigh(span.T @ info @ span)
-    return lam, span @ w
 
 
 def _observable_cov(cov: FloatArray) -> tuple[FloatArray, FloatArray]:
