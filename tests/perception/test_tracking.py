@@ -245,7 +245,7 @@ def test_static_points_keep_no_speed_on_paper_2_seed_11():
     assert ep.summary()["static_speed"]["median"] <= 0.05
 
 
-@pytest.mark.parametrize("n", [400, 200])  # neighbours from a k-D tree; by brute force
+@pytest.mark.parametrize("n", [400, 200])  # neighbours on a grid; by brute force
 def test_local_normals_compiled_equals_numpy(box, n):
     # a box's surface: its faces planar, its edges and corners not (the view direction)
     rng = np.random.default_rng(6)

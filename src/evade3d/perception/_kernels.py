@@ -8,13 +8,15 @@ point (``segmentation.BeamGrid``); ``grid_pairs`` walks the beam grid of
 clustering distance's test by brute force for a small ping; ``components`` labels the
 connected components of an edge list by union–find, numbered by first appearance (what
 ``scipy.sparse.csgraph.connected_components`` and a renumbering give), ``graph_components``
-those of the dense clouds' k-NN graph (``segmentation._dense_clusters``); ``in_view`` is the
+those of the dense clouds' k-NN graph (``segmentation._dense_clusters``), whose voxels
+``coarsest_cells`` finds (``key_groups`` groups int64 keys by hashing); ``in_view`` is the
 field-of-view test of ``tracked.FieldOfView``.
 
-Tracking: ``nearest`` is a brute-force k-nearest-neighbour query; ``planar_normals`` the
-neighbourhood scatters of ``tracking.local_normals`` and their eigen-decompositions
-(``eigh3``, Jacobi rotations), ``local_normals`` both at once; ``row_norms`` and
-``unit_rows`` are ``registration``'s norms and unit directions.
+Tracking: ``nearest`` is a brute-force k-nearest-neighbour query, ``grid_nearest`` the
+same on a uniform grid (also the dense clusters' k-NN, with cKDTree's upper bound);
+``planar_normals`` the neighbourhood scatters of ``tracking.local_normals`` and their
+eigen-decompositions (``eigh3``, Jacobi rotations), ``local_normals`` both at once;
+``row_norms`` and ``unit_rows`` are ``registration``'s norms and unit directions.
 
 Registration: ``plane_scatter`` and ``huber_weights`` are the sums of one IRLS step of a
 moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
