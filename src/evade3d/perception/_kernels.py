@@ -801,7 +801,7 @@ def grid_nearest(ref, query, k, upper):
         h2 = min(max(int(math.floor((q2 - lo[2]) / side)), 0), dims[2] - 1)
         bd[:] = np.inf
         bi[:] = m
-        worst = min(np.inf, ub2)  # squared: what a point must beat to get in
+        worst = ub2  # squared: what a point must beat to get in
         s = 0
         far = m <= FAR_ROWS and o0 + o1 + o2 > (FAR_CELLS * side) ** 2  # scan every row
         while True:
