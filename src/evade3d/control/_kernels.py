@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False)
+_inline = numba.njit(cache=True, nogil=True, fastmath=False, inline="always")
 
 
 @_jit
@@ -88,6 +89,14 @@ def tree_counts(
         out[i] = min(count, need)
 
 
+@_inline
+def _distance_at(pp, pw, ww, free, limit):
+    """Distance of a point from the vehicle at the moment of closest approach within
+    [0, limit] s: |p − τ·w| with τ = clamp(free, 0, limit), the squares expanded."""
+    tau = min(max(free, 0.0), limit)
+    return np.sqrt(max(pp - 2.0 * tau * pw + tau * tau * ww, 0.0))
+
+
 @_jit
 def conflict_times(
     position, cands, points, velocities, radii, horizon, escape_time, ttc, margin, intrusion
@@ -119,12 +128,8 @@ def conflict_times(
             pw = p0 * w0 + p1 * w1 + p2 * w2
             ww = w0 * w0 + w1 * w1 + w2 * w2
             free = pw / ww if ww > 0.0 else 0.0
-            tau = min(max(free, 0.0), horizon)
-            d = np.sqrt(max(pp - 2.0 * tau * pw + tau * tau * ww, 0.0))
-            margin[i] = min(margin[i], d - r)
-            tau_s = min(max(free, 0.0), escape_time)
-            d_s = np.sqrt(max(pp - 2.0 * tau_s * pw + tau_s * tau_s * ww, 0.0))
-            intrusion[i] = max(intrusion[i], r - d_s)
+            margin[i] = min(margin[i], _distance_at(pp, pw, ww, free, horizon) - r)
+            intrusion[i] = max(intrusion[i], r - _distance_at(pp, pw, ww, free, escape_time))
             disc = pw * pw - ww * (pp - r2)
             enter = (pw - np.sqrt(max(disc, 0.0))) / ww if ww > 0.0 else np.inf
             hit = outside and disc >= 0.0 and pw > 0.0 and ww > 0.0 and enter <= horizon
@@ -191,9 +196,7 @@ def intrusion(position, cands, points, velocities, radii, escape_time, out):
             pw = p0 * w0 + p1 * w1 + p2 * w2
             ww = w0 * w0 + w1 * w1 + w2 * w2
             free = pw / ww if ww > 0.0 else 0.0
-            tau_s = min(max(free, 0.0), escape_time)
-            d_s = np.sqrt(max(pp - 2.0 * tau_s * pw + tau_s * tau_s * ww, 0.0))
-            out[i] = max(out[i], r - d_s)
+            out[i] = max(out[i], r - _distance_at(pp, pw, ww, free, escape_time))
 
 
 @_jit
