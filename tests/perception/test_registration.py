@@ -7,9 +7,12 @@ from evade3d.perception.registration import (
     RANSAC_SAMPLES,
     _distinct_faces,
     _four_point_samples,
+    _independent,
     _moving_ball,
     _moving_plane,
     _MovingPlane,
+    _nearest_face,
+    _observable,
     _plane_irls,
     _planes,
     _ransac_plane,
@@ -201,3 +204,33 @@ def test_a_face_near_an_earlier_ones_direction_adds_none():
     assert _distinct_faces([front, corner, side]) == [front, side]
     assert _distinct_faces([front, side, top]) == [front, side, top]
     assert _distinct_faces([front, oblique]) == [front, oblique]
+
+
+def test_independent_normals_by_minors_equal_the_eigenvalue_count():
+    # Sylvester's criterion on the Gram matrix against _observable's eigenvalues of
+    # Σ n nᵀ: random normals, and near-parallel ones around the 26 deg threshold
+    rng = np.random.default_rng(4)
+    agree = near = 0
+    for k in (1, 2, 3):
+        for i in range(3000):
+            n = rng.normal(size=(k, 3))
+            if k > 1 and i % 2:
+                n[1] = n[0] / np.linalg.norm(n[0]) + rng.normal(0.0, 0.3, 3)
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            expected = len(_observable(n.T @ n)[0]) == k
+            agree += _independent(list(n)) == expected
+            near += k == 2 and not expected
+    assert agree == 9000 and near > 300
+
+
+def test_nearest_face_compiled_equals_numpy():
+    rng = np.random.default_rng(5)
+    p, tau = rng.normal(0.0, 5.0, (200, 3)), np.repeat(np.arange(-3.0, 1.0), 50)
+    n = rng.normal(size=(3, 3))
+    planes = [_MovingPlane(u / np.linalg.norm(u), *rng.normal(size=2), 0.05, 1e-4, 3) for u in n]
+    for count in (1, 2, 3):
+        dist, which = _nearest_face(planes[:count], p, tau)
+        ref_dist, ref_which = _nearest_face(planes[:count], p, tau, compiled=False)
+        np.testing.assert_allclose(dist, ref_dist, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(which, ref_which)
+        assert which.max() == count - 1

@@ -862,6 +862,25 @@ def _within_plane(p, tau, n, u, d, bound):
 
 
 @_jit
+def nearest_face(p, tau, normal, offset, count):
+    """Each point's distance to its nearest of the first ``count`` moving planes
+    (``_MovingPlane.distance``; n (faces, 3), offset (faces, 2): u, d) and that plane's index
+    (the first of equals, as ``np.argmin``)."""
+    m = p.shape[0]
+    dist, which = np.empty(m), np.zeros(m, dtype=np.int64)
+    for r in range(m):
+        best = np.inf
+        for f in range(count):
+            n = normal[f]
+            e = p[r, 0] * n[0] + p[r, 1] * n[1] + p[r, 2] * n[2]
+            e = abs(e - offset[f, 0] * tau[r] - offset[f, 1])
+            if e < best:
+                best, which[r] = e, f
+        dist[r] = best
+    return dist, which
+
+
+@_jit
 def moving_faces(p, tau, rng, bound, faces, samples, plane_args):
     """``registration._planes``' search: up to ``faces`` moving planes one after the
     other, each from RANSAC (``ransac_plane``) on the points left, fitted (``moving_plane``
@@ -962,6 +981,7 @@ def _warm_up() -> None:
     ransac_plane(p, tau, np.random.default_rng(0), 2, 0.1)
     plane_args = (0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
     moving_faces(p, tau, np.random.default_rng(0), 0.2, 3, 2, plane_args)
+    nearest_face(p, tau, np.eye(3), np.zeros((3, 2)), 2)
 
 
 _warm_up()

@@ -530,6 +530,22 @@ def _compiled_faces(
     return [_MovingPlane(normal[i], *offset[i].tolist(), int(pings[i])) for i in range(count)]
 
 
+def _nearest_face(
+    planes: list[_MovingPlane], p: FloatArray, tau: FloatArray, compiled: bool = True
+) -> tuple[FloatArray, np.ndarray]:
+    """(m,) each point's distance to its nearest plane, and (m,) that plane's index.
+    ``compiled``: one numba pass (``_kernels.nearest_face``), else a column per plane."""
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        normal = np.array([pl.n for pl in planes])
+        offset = np.array([(pl.u, pl.d) for pl in planes])
+        pc, tc = np.ascontiguousarray(p), np.ascontiguousarray(tau)
+        return _kernels.nearest_face(pc, tc, normal, offset, len(planes))
+    dist = np.column_stack([pl.distance(p, tau) for pl in planes])
+    return dist.min(axis=1), np.argmin(dist, axis=1)
+
+
 _SEED_STATE = np.random.PCG64(0).state
 _PER_THREAD = threading.local()  # threads (a Dask worker's) must not share a stream
 
@@ -567,8 +583,8 @@ def _planes(
         return None  # one plane is ``_plane``'s, already tried; one face spans MIN_CLOUDS
     if len(p) < POINTS_PER_PARAMETER * PARAMETERS["plane"] * len(planes):
         return None
-    dist = np.column_stack([pl.distance(p, tau) for pl in planes])
-    scale = _scale(dist.min(axis=1), noise)
+    dist, which = _nearest_face(planes, p, tau, compiled)
+    scale = _scale(dist, noise)
     faces = _distinct_faces(planes)
     if len(faces) < 2:
         return None  # one face in the end: ``_plane``'s, already tried
@@ -580,8 +596,7 @@ def _planes(
     if not len(lam):
         return None
     velocity = prior + vec @ ((vec.T @ (b - info @ prior)) / lam)
-    t0 = len(p) - len(newest)
-    which = np.argmin(dist[t0:], axis=1)
+    which = which[len(p) - len(newest) :]
     return VelocityFit(
         velocity=velocity,
         directions=vec,
@@ -820,10 +835,28 @@ def _distinct_faces(planes: list[_MovingPlane]) -> list[_MovingPlane]:
     normals (``_observable``); the others lie too close to them to be another face."""
     kept = planes[:1]
     for pl in planes[1:]:
-        normals = np.array([f.n for f in [*kept, pl]])
-        if len(_observable(normals.T @ normals)[0]) == len(kept) + 1:
+        if _independent([*(f.n for f in kept), pl.n]):
             kept.append(pl)
     return kept
+
+
+def _independent(normals: list[FloatArray]) -> bool:
+    """Whether the k ≤ 3 normals give k directions (``_observable`` of Σ n nᵀ keeps k):
+    every eigenvalue of their Gram matrix G (the same nonzero ones as Σ n nᵀ, the same
+    trace) above t = ``OBSERVABLE_FRACTION``·trace, i.e. G − t·I positive definite: its
+    leading principal minors (Sylvester's criterion) positive, without an eigensolver."""
+    n = np.array(normals)
+    m = (n @ n.T).tolist()
+    t = OBSERVABLE_FRACTION * max(sum(m[i][i] for i in range(len(m))), 1e-12)
+    for i in range(len(m)):
+        m[i][i] -= t
+    if m[0][0] <= 0.0 or len(m) < 2:
+        return m[0][0] > 0.0
+    minor2 = m[0][0] * m[1][1] - m[0][1] * m[1][0]
+    if minor2 <= 0.0 or len(m) < 3:
+        return minor2 > 0.0
+    (a, b, c), (_, e, f), (_, _, i) = m  # symmetric
+    return a * (e * i - f * f) - b * (b * i - f * c) + c * (b * f - e * c) > 0.0
 
 
 def _observable_cov(cov: FloatArray) -> tuple[FloatArray, FloatArray]:

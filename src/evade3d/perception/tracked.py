@@ -262,14 +262,17 @@ class TrackedPerception:
             for tr in reversed(self.tracker.tracks)
         ]
         past = [(tr, clouds) for tr, clouds in past if clouds]
+        none = np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0)
         if not past:
-            return np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0)
+            return none
         clouds = [c for _, cs in past for c in cs]
         age = np.repeat([time - c.time for c in clouds], [len(c.points) for c in clouds])
         sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
         vel = np.repeat([tr.velocity for tr, _ in past], sizes, axis=0)
         world = np.concatenate([c.points for c in clouds]) + vel * age[:, None]  # Track.now
         out = ~self.in_field_of_view(position, psi, theta, world)  # one test per ping
+        if not out.any():
+            return none
         normals = pieces(np.concatenate([c.surface_normals() for c in clouds]), sizes)
         s_n = np.concatenate(
             [tr.kf.std_along(n) for (tr, _), n in zip(past, normals, strict=True)]
