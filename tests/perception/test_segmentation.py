@@ -228,6 +228,8 @@ def test_beam_cells_must_match_the_points():
     pts = np.array([[10.0, 0.0, 0.0], [10.0, 0.5, 0.0], [10.0, 1.0, 0.0]])
     with pytest.raises(ValueError, match="2 beam cells for 3 points"):
         euclidean_clusters(pts, SENSOR, COARSE, BeamGrid(4, 4, np.array([0, 1])))
+    with pytest.raises(ValueError, match=r"cells 0\.\.16 outside the 4 x 4 grid"):
+        euclidean_clusters(pts, SENSOR, COARSE, BeamGrid(4, 4, np.array([0, 1, 16])))
 
 
 def test_joined_pairs_compiled_are_the_k_d_tree_ones_either_side_of_the_brute_force_bound():
@@ -244,3 +246,54 @@ def test_joined_pairs_compiled_are_the_k_d_tree_ones_either_side_of_the_brute_fo
             want = set(zip(ri.tolist(), rj.tolist(), strict=True))
             assert set(zip(i.tolist(), j.tolist(), strict=True)) == want and len(i) == len(want)
             assert n < 60 or len(want) > 10  # pairs were there to find
+
+
+def test_beam_clusters_in_one_call_equal_the_steps():
+    # euclidean_clusters fuses its steps for a ping of few points (beam_clusters): the
+    # same labels as oblique_pairs + _joined_pairs + _components, on sonar pings and on
+    # random points with random beams (several points sharing a beam)
+    from evade3d.config import BoxConfig, CylinderConfig, SphereConfig
+    from evade3d.perception.segmentation import (
+        BRUTE_FORCE_POINTS,
+        BeamGrid,
+        _components,
+        _joined_pairs,
+        oblique_pairs,
+    )
+    from evade3d.perception.tracked import ray_spacing
+    from evade3d.sonar import Sonar
+    from evade3d.world import World
+
+    def steps(points, sensor, spacing, beams):
+        ranges = np.linalg.norm(points - sensor, axis=1)
+        oi, oj = oblique_pairs(points, sensor, ranges, spacing, beams)
+        i, j = _joined_pairs(points, ranges, spacing)
+        return _components(len(points), np.concatenate([i, oi]), np.concatenate([j, oj]))
+
+    rng = np.random.default_rng(6)
+    world = World.from_configs(
+        [
+            BoxConfig(shape="box", center=(60.0, -20.0, 0.0), size=(10.0, 30.0, 30.0)),
+            CylinderConfig(shape="cylinder", center=(40.0, 25.0, 5.0), radius=6.0, height=30.0),
+            SphereConfig(shape="sphere", center=(90.0, 5.0, -10.0), radius=12.0),
+        ]
+    )
+    multi = 0
+    for rays, fov in ((10, 180.0), (16, 120.0), (12, 50.0)):
+        _, cfg = _grid_directions(rays, rays, fov)
+        spacing = ray_spacing(cfg)
+        for _ in range(6):
+            q, psi, theta = rng.normal(0.0, 3.0, 3), rng.normal(0.0, 0.2), rng.normal(0.0, 0.1)
+            ping = Sonar(cfg).ping(world, q, psi, theta, 0.0, rng)
+            beams = BeamGrid.of_points(cfg, ping.points, q, psi, theta)
+            got = euclidean_clusters(ping.points, q, spacing, beams)
+            want = steps(ping.points, q, spacing, beams)
+            assert got[1] == want[1] and np.array_equal(got[0], want[0])
+            multi += want[1] > 1
+        for n in (2, 40, BRUTE_FORCE_POINTS):
+            pts = rng.normal(0.0, 15.0, (n, 3)) + [50.0, 0.0, 0.0]
+            beams = BeamGrid(rays, rays, rng.integers(0, rays * rays // 2, n))  # shared
+            got = euclidean_clusters(pts, SENSOR, spacing, beams)
+            want = steps(pts, SENSOR, spacing, beams)
+            assert got[1] == want[1] and np.array_equal(got[0], want[0])
+    assert multi > 6  # pings of several obstacles, not one cluster each

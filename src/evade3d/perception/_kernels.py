@@ -142,6 +142,38 @@ def joined_pairs(points, ranges, radius, factor, floor):
 
 
 @_jit
+def beam_clusters(points, sensor, cell, rows, cols, bound, beta_min, max_gap, factor, floor):
+    """``segmentation.euclidean_clusters`` of a ping with its beam grid in one call: the
+    ranges, the oblique pairs of neighbouring beams (``grid_pairs``, ``same_surface``;
+    a beam's first point stands for it), the pairs within their clustering distance
+    (``joined_pairs``, radius at the largest range) and their components; the same
+    pairs, so the same labels (the components do not depend on the pairs' order)."""
+    n = points.shape[0]
+    rel = points - sensor
+    ranges = row_norms(rel)
+    u = rel / np.maximum(ranges, 1e-9).reshape(n, 1)
+    width = cols + 4  # two beams of padding on every side, as grid_neighbours pads
+    grid = np.full((rows + 4) * width, -1, dtype=np.int64)
+    at = (cell // cols + 2) * width + cell % cols + 2
+    first = np.empty(n, dtype=np.int64)
+    owned = 0
+    for p in range(n):
+        if grid[at[p]] < 0:
+            grid[at[p]] = p
+            first[owned] = p
+            owned += 1
+    first = first[:owned]
+    steps = np.array([1, width - 1, width, width + 1])
+    oi, oj = grid_pairs(at[first], first, grid, steps)
+    keep = np.empty(oi.shape[0], dtype=np.bool_)
+    same_surface(u, points, ranges, oi, oj, bound, beta_min, max_gap, keep)
+    ji, jj = joined_pairs(points, ranges, max(factor * ranges.max(), floor), factor, floor)
+    i = np.concatenate((ji, oi[keep]))
+    j = np.concatenate((jj, oj[keep]))
+    return components(n, i, j)
+
+
+@_jit
 def beam_cells(body, hfov, vfov, rows, cols):
     """``segmentation.BeamGrid.of_points``' beam of each body-frame point (n, 3), with its
     arithmetic: (n,) int64 row·cols + col, clipped to the grid of ``rows`` × ``cols``
@@ -947,6 +979,7 @@ def _warm_up() -> None:
     tau, w, i = np.array([-1.0, -1.0, 0.0, 0.0]), np.ones(4), np.arange(3, dtype=np.int64)
     same_surface(p, p, np.ones(4), i, i + 1, 0.5, 0.1, 5.0, np.empty(3, dtype=np.bool_))
     components(4, i, i + 1)
+    beam_clusters(p, p[0], np.arange(4), 2, 2, 0.5, 0.1, 5.0, 0.1, 1.0)
     graph_components(
         np.ones((4, 2)), np.zeros((4, 2), dtype=np.int64), np.ones(4), 0.5, 1.0, 0.1, i, i
     )

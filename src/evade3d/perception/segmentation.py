@@ -167,6 +167,10 @@ def euclidean_clusters(
     n = len(points)
     if n == 0:
         return np.empty(0, dtype=np.int64), 0
+    if beams is not None and len(beams.cell) != n:
+        raise ValueError(f"beams: {len(beams.cell)} beam cells for {n} points")
+    if beams is not None and 1 < n <= BRUTE_FORCE_POINTS:
+        return _beam_clusters(points, sensor, ray_spacing, beams)
     ranges = row_norms(points - sensor)
     oi, oj = oblique_pairs(points, sensor, ranges, ray_spacing, beams)
     if n > EXACT_MAX_POINTS:
@@ -174,6 +178,33 @@ def euclidean_clusters(
     i, j = _joined_pairs(points, ranges, ray_spacing)
     i, j = np.concatenate([i, oi]), np.concatenate([j, oj])
     return _components(n, i, j)
+
+
+def _beam_clusters(
+    points: FloatArray, sensor: FloatArray, ray_spacing: float, beams: BeamGrid
+) -> tuple[NDArray[np.int64], int]:
+    """``euclidean_clusters``' steps for a ping of up to ``BRUTE_FORCE_POINTS`` points in
+    one numba call (``_kernels.beam_clusters``: the same pairs, the same labels)."""
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    cell = np.asarray(beams.cell, dtype=np.int64)
+    if cell.min() < 0 or cell.max() >= beams.rows * beams.cols:  # the kernel cannot check
+        raise ValueError(
+            f"beams: cells {cell.min()}..{cell.max()} outside the {beams.rows} x {beams.cols} grid"
+        )
+    labels, k = _kernels.beam_clusters(
+        np.ascontiguousarray(points, dtype=float),
+        np.asarray(sensor, dtype=float),
+        cell,
+        beams.rows,
+        beams.cols,
+        2.0 * math.sin(NEIGHBOUR_SPACINGS * ray_spacing / 2.0),  # as oblique_pairs
+        OBLIQUE_BETA,
+        OBLIQUE_MAX,
+        CLUSTER_FACTOR * ray_spacing,  # as cluster_distance multiplies
+        CLUSTER_FLOOR,
+    )
+    return labels, int(k)
 
 
 def _joined_pairs(
