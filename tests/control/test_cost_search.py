@@ -169,6 +169,53 @@ def test_lowest_are_the_first_rows_of_a_stable_sort():
         np.testing.assert_array_equal(_lowest(values, k), want)
 
 
+def test_select_puts_the_kth_row_of_a_stable_sort_in_place():
+    from evade3d.control import _kernels
+
+    rng = np.random.default_rng(8)
+    for _ in range(500):
+        n = int(rng.integers(1, 60))
+        key_of_row = rng.integers(-3, 4, size=n).astype(float)  # ties, broken by the row
+        rows = rng.permutation(n)
+        keys = key_of_row[rows]
+        lo = int(rng.integers(0, n))
+        hi = int(rng.integers(lo + 1, n + 1))
+        k = int(rng.integers(lo, hi))
+        got_keys, got_rows = keys.copy(), rows.copy()
+        _kernels.select(got_keys, got_rows, lo, hi, k)
+        rank = np.lexsort((rows[lo:hi], keys[lo:hi]))
+        want = rows[lo:hi][rank]
+        assert got_rows[k] == want[k - lo]
+        assert set(got_rows[lo:k]) == set(want[: k - lo])
+        assert sorted(got_rows[lo:hi]) == sorted(rows[lo:hi])
+        np.testing.assert_array_equal(got_keys, key_of_row[got_rows])
+        np.testing.assert_array_equal(got_rows[:lo], rows[:lo])
+        np.testing.assert_array_equal(got_rows[hi:], rows[hi:])
+
+
+@pytest.mark.parametrize("n", [40, 300], ids=["points", "octree"])
+def test_compiled_search_chooses_as_the_search_loop(n, monkeypatch):
+    from evade3d.control.compiled import CompiledChecker
+
+    rng = np.random.default_rng(9)
+    cfg = CFG.model_copy(update={"implementation": "compiled"})
+    for _ in range(20):
+        pts = Q + [0.0, 60.0, 0.0] + rng.normal(size=(n, 3)) * rng.uniform(2, 20)
+        vo = rng.normal(size=(n, 3)) * rng.uniform(0, 2)
+        v = np.array([0.0, 6.0, 0.0]) + rng.normal(size=3)
+        s = make_situation(
+            Q, v, GOAL, pts, vo, rng.uniform(5, 12, size=n), LIM, cfg, CompiledChecker,
+            safety_radius=5.0,
+        )  # fmt: skip
+        fused_d = CostSearch()(s)
+        monkeypatch.setattr(CostSearch, "_compiled_search", staticmethod(lambda s: False))
+        loop_d = CostSearch()(s)
+        monkeypatch.undo()
+        np.testing.assert_array_equal(fused_d.command, loop_d.command)
+        assert fused_d.branch == loop_d.branch
+        assert fused_d.details == loop_d.details
+
+
 def test_free_water_takes_the_goal_command():
     d = CostSearch()(situation(np.array([0.0, 6.0, 0.0]), np.empty((0, 3)), np.zeros(3)))
     assert d.branch == "goal" and d.collision_count == 0

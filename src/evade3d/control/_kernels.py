@@ -3,7 +3,8 @@
 ``fails`` is the reference's per-point test in the reference's order of operations;
 ``brute_counts`` tests the points in the given order, ``tree_counts`` walks a flattened
 octree (``compiled.CompiledChecker._flat_tree``) depth first. Both stop a candidate at
-``need`` failing points and write min(col(v), need) to ``out``.
+``need`` failing points and write min(col(v), need) to ``out``. ``search`` runs the
+cost search's loop (``cost_search.CostSearch``) on ``tree_counts`` and ``score``.
 """
 
 from __future__ import annotations
@@ -430,3 +431,96 @@ def cell_stats(start, p, r, v, u, horizon):
         r_min[c] = lo
         r_max[c] = hi
     return centre, slack, r_min, r_max
+
+
+@_inline
+def _precedes(keys, rows, a, b):
+    """Entry a comes before entry b in order of (key, row)."""
+    return keys[a] < keys[b] or (keys[a] == keys[b] and rows[a] < rows[b])
+
+
+@_inline
+def _swap(keys, rows, a, b):
+    keys[a], keys[b] = keys[b], keys[a]
+    rows[a], rows[b] = rows[b], rows[a]
+
+
+@_jit
+def select(keys, rows, lo, hi, k):
+    """Reorder the entries lo..hi-1 of ``keys`` and ``rows`` (parallel) so that entry k
+    is the one a sort by (key, row) puts there, those before it come before it and those
+    after it after (quickselect, median-of-three pivots)."""
+    while hi - lo > 2:
+        mid = (lo + hi) // 2
+        if _precedes(keys, rows, mid, lo):
+            _swap(keys, rows, mid, lo)
+        if _precedes(keys, rows, hi - 1, mid):
+            _swap(keys, rows, hi - 1, mid)
+            if _precedes(keys, rows, mid, lo):
+                _swap(keys, rows, mid, lo)
+        _swap(keys, rows, mid, hi - 1)  # the median of three last, as the pivot
+        at = lo
+        for j in range(lo, hi - 1):
+            if _precedes(keys, rows, j, hi - 1):
+                _swap(keys, rows, j, at)
+                at += 1
+        _swap(keys, rows, at, hi - 1)
+        if at == k:
+            return
+        if at < k:
+            lo = at + 1
+        else:
+            hi = at
+    if hi - lo == 2 and _precedes(keys, rows, lo + 1, lo):
+        _swap(keys, rows, lo, lo + 1)
+
+
+@_jit
+def search(
+    bound, under, position, vel, tree, points, velocities, radii, horizon, escape_time,
+    r_min, weights, terms, clearance_row, first_batch, max_batch, safe, ttc, margin,
+    intrusion, cost,
+):  # fmt: skip
+    """``CostSearch._search`` in one call: the candidates in order of ``bound`` (ties
+    by row; a quickselect per batch, no sort) in batches of ``first_batch`` doubling to
+    ``max_batch``; of a batch, those ``under`` the surface are tested by ``tree_counts``
+    (``tree``: its arguments from h to r2) and the safe ones scored by ``score``, until
+    the least bound left exceeds the second least cost found by more than 1e-9. A row
+    whose own bound does, once two are found, is skipped (neither tested nor scored: it
+    can be neither the best nor the runner-up), so ``safe``, ``ttc``, ``margin``,
+    ``intrusion`` and ``cost`` are the loop's for every row that can be either."""
+    n = bound.shape[0]
+    keys, order = bound.copy(), np.arange(n)  # rows lo.. are the ones left
+    rows = np.empty(n, dtype=np.int64)
+    counts = np.empty(n, dtype=np.int64)
+    lo, batch = 0, first_batch
+    found, least, second = 0, np.inf, np.inf
+    while lo < n:
+        k = min(batch, n - lo)
+        if k < n - lo:  # the next batch first, then the least bound left
+            select(keys, order, lo, n, lo + k)
+        m = 0
+        for row in order[lo : lo + k]:
+            if under[row] and not (found >= 2 and bound[row] > second + 1e-9):
+                rows[m] = row
+                m += 1
+        h, mg, top, centre, u, slack, lo_r, hi_r, cells, first, kids, start, num, rel, vo, r2 = tree
+        tree_counts(
+            vel[rows[:m]], h, mg, top, centre, u, slack, lo_r, hi_r, cells, first, kids, start,
+            num, rel, vo, r2, 1, counts[:m],
+        )  # fmt: skip
+        ok = rows[:m][counts[:m] == 0]
+        safe[ok] = True
+        score(
+            position, vel, ok, points, velocities, radii, horizon, escape_time, r_min, weights,
+            terms, clearance_row, ttc, margin, intrusion, cost,
+        )  # fmt: skip
+        for row in ok:  # the two least costs found (np.partition's second)
+            found += 1
+            if cost[row] < least:
+                least, second = cost[row], least
+            elif cost[row] < second:
+                second = cost[row]
+        lo, batch = lo + batch, min(2 * batch, max_batch)
+        if lo < n and found >= 2 and keys[lo] > second + 1e-9:
+            break

@@ -45,6 +45,21 @@ class CompiledChecker(FastChecker):
         )
         return out
 
+    def traversal(self) -> tuple:
+        """``_kernels.tree_counts``'s arguments from h to r2, which ``_capped_counts``
+        passes: the flattened octree, or for a small cloud one cell that is never pruned
+        (infinite slack) holding the points nearest first, tested as ``brute_counts``
+        tests them."""
+        h = float(self.horizon)
+        if len(self.points) > _TREE_POINTS:
+            return (h, self._octree().margin, *self._flat_tree())
+        rel, vo, r2 = self._nearest_first()
+        one, none = np.ones(1), np.zeros(1, dtype=np.int64)
+        cell = (np.zeros((1, 3)), np.zeros((1, 3)), np.array([np.inf]), one, one)
+        count = np.array([len(rel)], dtype=np.int64)
+        return (h, 0.0, none, *cell, np.array([float(len(rel))]), none, none, none, count,
+                rel, vo, r2)  # fmt: skip
+
     def _nearest_first(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         if self._flat is None:
             rel = self.points - self.position

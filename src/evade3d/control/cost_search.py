@@ -73,6 +73,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from evade3d.control.compiled import CompiledChecker
 from evade3d.control.goal import goal_command
 from evade3d.control.limits import SpeedWindow
 from evade3d.control.search import (
@@ -346,22 +347,8 @@ class CostSearch:
         pts, pvel, prad = representatives(
             s.points, s.point_velocities, s.point_radii, self.max_representatives
         )
-        taken = np.zeros(n, dtype=bool)
-        lo, batch = 0, n if s.explain else _FIRST_BATCH
-        while lo < n:
-            rows = np.flatnonzero(_lowest(bound, lo + batch) & ~taken)  # the next batch
-            taken[rows] = True
-            rows = rows[under[rows]]
-            safe[rows] = s.checker.safe_mask(vel[rows])
-            self._score(
-                s, vel, rows[safe[rows]], (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
-            )
-            lo, batch = lo + batch, min(2 * batch, _MAX_BATCH)
-            found = cost[safe]
-            if lo < n and len(found) >= 2:
-                runner_cost = np.partition(found, 1)[1]
-                if bound[~taken].min() > runner_cost + 1e-9:
-                    break
+        search = self._search_compiled if self._compiled_search(s) else self._search
+        search(s, vel, under, bound, (pts, pvel, prad), terms, (safe, ttc, margin, intrusion, cost))
         nothing_seen = goal_safe and not len(s.points)
         if nothing_seen:  # the goal-seeking law (Eq. 22), as in the paper
             safe[0] = True
@@ -456,6 +443,64 @@ class CostSearch:
             }
         count = 0 if safe[best] else int(s.checker.counts(vel[best : best + 1])[0])
         return Decision(vel[best], branch, count, n, details)
+
+    def _search(
+        self,
+        s: Situation,
+        vel: FloatArray,
+        under: np.ndarray,
+        bound: FloatArray,
+        reps: tuple[FloatArray, FloatArray, FloatArray],
+        terms: dict[str, FloatArray],
+        out: tuple[np.ndarray, FloatArray, FloatArray, FloatArray, FloatArray],
+    ) -> None:
+        """Check and score the candidates in order of ``bound``, in growing batches, until
+        the bound left exceeds the runner-up's cost; ``out`` = (safe, ttc, margin,
+        intrusion, cost), in place."""
+        safe, ttc, margin, intrusion, cost = out
+        n = len(vel)
+        taken = np.zeros(n, dtype=bool)
+        lo, batch = 0, n if s.explain else _FIRST_BATCH
+        while lo < n:
+            rows = np.flatnonzero(_lowest(bound, lo + batch) & ~taken)  # the next batch
+            taken[rows] = True
+            rows = rows[under[rows]]
+            safe[rows] = s.checker.safe_mask(vel[rows])
+            self._score(s, vel, rows[safe[rows]], reps, terms, cost, (ttc, margin, intrusion))
+            lo, batch = lo + batch, min(2 * batch, _MAX_BATCH)
+            found = cost[safe]
+            if lo < n and len(found) >= 2:
+                runner_cost = np.partition(found, 1)[1]
+                if bound[~taken].min() > runner_cost + 1e-9:
+                    break
+
+    @staticmethod
+    def _compiled_search(s: Situation) -> bool:
+        """The whole search in one kernel: the compiled implementation, with points."""
+        compiled = s.config.implementation == "compiled"
+        return compiled and isinstance(s.checker, CompiledChecker) and len(s.points) > 0
+
+    def _search_compiled(
+        self,
+        s: Situation,
+        vel: FloatArray,
+        under: np.ndarray,
+        bound: FloatArray,
+        reps: tuple[FloatArray, FloatArray, FloatArray],
+        terms: dict[str, FloatArray],
+        out: tuple[np.ndarray, FloatArray, FloatArray, FloatArray, FloatArray],
+    ) -> None:
+        """``_search`` in one call of ``_kernels.search``: the same batches, less the
+        rows that can be neither the best nor the runner-up."""
+        from evade3d.control import _kernels
+
+        _kernels.search(
+            bound, under, *(np.ascontiguousarray(a, dtype=float) for a in (s.position, vel)),
+            s.checker.traversal(), *(np.ascontiguousarray(a, dtype=float) for a in reps),
+            float(s.horizon), float(ESCAPE_STEPS * s.dt), float(s.point_radii.min()),
+            self._weights, tuple(terms[k] for k, _ in self._weighted), self._clearance_row,
+            len(vel) if s.explain else _FIRST_BATCH, _MAX_BATCH, *out,
+        )  # fmt: skip
 
     @staticmethod
     def _conflicts(
