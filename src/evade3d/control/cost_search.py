@@ -79,7 +79,6 @@ from evade3d.control.limits import SpeedWindow
 from evade3d.control.search import (
     DirectionGrid,
     direction_grid,
-    grid_candidates,
     speeds,
     yaw_offsets,
 )
@@ -247,6 +246,19 @@ def _directions(turn_limit: float, grid: int) -> DirectionGrid:
     return direction_grid(offsets, offsets, turn_limit)
 
 
+@lru_cache(maxsize=16)
+def _offsets(turn_limit: float, grid: int, num_speeds: int) -> tuple[FloatArray, FloatArray]:
+    """(yaw, pitch) offsets of the candidates at ``num_speeds`` speeds, the goal
+    command's first (0 here): grid_candidates' tiles, the same every step."""
+    d = _directions(turn_limit, grid)
+    out = tuple(
+        np.concatenate([[0.0], np.tile(a, num_speeds)]) for a in (d.yaw_offset, d.pitch_offset)
+    )
+    for a in out:
+        a.setflags(write=False)  # shared: copied before use
+    return out
+
+
 def _lowest(values: FloatArray, k: int) -> np.ndarray:
     """(n,) bool: the k rows first in order of ``values``, ties by the row index."""
     if k >= len(values):
@@ -308,18 +320,20 @@ class CostSearch:
         if s.data_age > 0.0:  # no ping: slow down at the max rate while blind
             window = SpeedWindow(window.low, window.low, window.recovering)
         directions = _directions(s.turn_limit, s.config.grid)
-        cands = grid_candidates(s.psi, s.theta, speeds(window, s.config.grid), directions)
+        speed_values = speeds(window, s.config.grid)
+        rot = rot_yaw_pitch(s.psi, s.theta)
+        dirs = (directions.local @ rot.T)[directions.keep]  # as grid_candidates
         goal_cmd, _ = goal_command(
             s.position, s.velocity, s.goal, window.high, self._goal_turn_limit(s)
         )
-        body = rot_yaw_pitch(s.psi, s.theta).T @ goal_cmd
-        g_yaw = float(np.arctan2(body[1], body[0]))
-        vel = np.vstack([goal_cmd, cands.velocities])
-        return (
-            vel,
-            np.concatenate([[g_yaw], cands.yaw_offset]),
-            np.concatenate([[0.0], cands.pitch_offset]),
-        )
+        vel = np.empty((1 + len(speed_values) * len(dirs), 3))
+        vel[0] = goal_cmd
+        grid = vel[1:].reshape(len(speed_values), len(dirs), 3)  # a view: written in place
+        np.multiply(speed_values[:, None, None], dirs, out=grid)
+        body = rot.T @ goal_cmd
+        yaw, pitch = (a.copy() for a in _offsets(s.turn_limit, s.config.grid, len(speed_values)))
+        yaw[0] = np.arctan2(body[1], body[0])
+        return vel, yaw, pitch
 
     @staticmethod
     def _goal_turn_limit(s: Situation) -> float:

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
 
-from evade3d.geometry import FloatArray, angle_between
+from evade3d.geometry import FloatArray
 
 
 def goal_command(
@@ -23,21 +24,35 @@ def goal_command(
     the goal v_d = v_d,t + v_d,n of Eqs. (22)–(26).
     """
     g_q = goal - position
-    dist = float(np.linalg.norm(g_q))
-    speed = float(np.linalg.norm(velocity))
+    dist = _norm(g_q)
+    speed = _norm(velocity)
     if dist == 0.0:
         direction = velocity / speed if speed > 0.0 else np.array([1.0, 0.0, 0.0])
         return desired_speed * direction, "goal"
-    if speed == 0.0 or angle_between(velocity, g_q) < turn_limit:  # Eq. (19)
+    if speed == 0.0 or _angle(velocity, g_q) < turn_limit:  # Eq. (19)
         return desired_speed * g_q / dist, "goal"  # Eq. (20)
     h = velocity / speed
     tangential = desired_speed * np.cos(turn_limit) * h  # Eq. (24)
     normal = g_q - np.dot(g_q, h) * h  # G_q − G_q,pro, Eq. (26)
-    norm = float(np.linalg.norm(normal))
+    norm = _norm(normal)
     if norm <= 1e-12 * dist:
         # Goal straight behind: any normal is as good; turn right in the horizontal plane.
         normal = np.array([-h[1], h[0], 0.0])
-        norm = float(np.linalg.norm(normal))
+        norm = _norm(normal)
         if norm == 0.0:
             normal, norm = np.array([0.0, 1.0, 0.0]), 1.0
     return tangential + desired_speed * np.sin(turn_limit) * normal / norm, "max-turn"  # (22)
+
+
+def _norm(x: FloatArray) -> float:
+    """``np.linalg.norm`` of a float vector: the same root of the same dot product."""
+    return math.sqrt(x.dot(x))
+
+
+def _angle(a: FloatArray, b: FloatArray) -> float:
+    """``geometry.angle_between`` of two non-zero float vectors, the same arithmetic
+    (np.cross's products and differences written out)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    cross = np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+    return float(np.arctan2(_norm(cross), np.dot(a, b)))
