@@ -280,36 +280,40 @@ def _graph_edge(d, j, rho, factor, floor, slack, r, c):
 def plane_scatter(p, tau, w, resid):
     """One IRLS step of ``registration._moving_plane``: the weighted line p ≈ τ·a + b, the
     residuals p − τ·a − b into ``resid`` (m, 3) and their weighted scatter (3, 3); a, b."""
-    m = p.shape[0]
-    sw = 0.0
-    st = 0.0
-    sp = np.zeros(3)
+    m = p.shape[0]  # sums in scalars (registers), each in the order of its loop over r
+    sw = st = s0 = s1 = s2 = 0.0
     for r in range(m):
         sw += w[r]
         st += w[r] * tau[r]
-        for c in range(3):
-            sp[c] += w[r] * p[r, c]
+        s0 += w[r] * p[r, 0]
+        s1 += w[r] * p[r, 1]
+        s2 += w[r] * p[r, 2]
     t_bar = st / sw
-    p_bar = sp / sw
-    num = np.zeros(3)
-    den = 0.0
+    p_bar = np.array([s0, s1, s2]) / sw
+    b0, b1, b2 = p_bar[0], p_bar[1], p_bar[2]
+    n0 = n1 = n2 = den = 0.0
     for r in range(m):
         wd = w[r] * (tau[r] - t_bar)
         den += wd * (tau[r] - t_bar)
-        for c in range(3):
-            num[c] += wd * (p[r, c] - p_bar[c])
-    a = num / max(den, 1e-300)
+        n0 += wd * (p[r, 0] - b0)
+        n1 += wd * (p[r, 1] - b1)
+        n2 += wd * (p[r, 2] - b2)
+    a = np.array([n0, n1, n2]) / max(den, 1e-300)
     b = p_bar - a * t_bar
-    scatter = np.zeros((3, 3))
+    a0, a1, a2, b0, b1, b2 = a[0], a[1], a[2], b[0], b[1], b[2]
+    c00 = c01 = c02 = c11 = c12 = c22 = 0.0
     for r in range(m):
-        for c in range(3):
-            resid[r, c] = p[r, c] - tau[r] * a[c] - b[c]
-        for c in range(3):
-            for d in range(c, 3):
-                scatter[c, d] += w[r] * resid[r, c] * resid[r, d]
-    for c in range(3):
-        for d in range(c):
-            scatter[c, d] = scatter[d, c]
+        e0 = p[r, 0] - tau[r] * a0 - b0
+        e1 = p[r, 1] - tau[r] * a1 - b1
+        e2 = p[r, 2] - tau[r] * a2 - b2
+        resid[r, 0], resid[r, 1], resid[r, 2] = e0, e1, e2
+        c00 += w[r] * e0 * e0
+        c01 += w[r] * e0 * e1
+        c02 += w[r] * e0 * e2
+        c11 += w[r] * e1 * e1
+        c12 += w[r] * e1 * e2
+        c22 += w[r] * e2 * e2
+    scatter = np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]])
     return a, b, scatter
 
 
@@ -483,10 +487,25 @@ def _count_within(cols, x, bound, inlier):
     """Rows r with |Σ_c cols[c, r]·x[c]| ≤ ``bound`` into ``inlier``; how many."""
     count = 0
     for r in range(cols.shape[1]):
-        e = cols[0, r] * x[0] + cols[1, r] * x[1] + cols[2, r] * x[2]
-        e += cols[3, r] * x[3] + cols[4, r] * x[4]
-        inlier[r] = abs(e) <= bound
+        inlier[r] = _within(cols, r, x[0], x[1], x[2], x[3], x[4], bound)
         count += inlier[r]
+    return count
+
+
+@_jit
+def _within(cols, r, x0, x1, x2, x3, x4, bound):
+    e = cols[0, r] * x0 + cols[1, r] * x1 + cols[2, r] * x2
+    e += cols[3, r] * x3 + cols[4, r] * x4
+    return abs(e) <= bound
+
+
+@_jit
+def _how_many_within(cols, x, bound):
+    """``_count_within``'s count alone (no rows stored)."""
+    x0, x1, x2, x3, x4 = x[0], x[1], x[2], x[3], x[4]
+    count = 0
+    for r in range(cols.shape[1]):
+        count += _within(cols, r, x0, x1, x2, x3, x4, bound)
     return count
 
 
@@ -552,7 +571,7 @@ def ransac_inliers(p, tau, picks, bound):
         if size <= 1e-9 * frob * frob or normal <= 1e-6 * size:
             continue
         x /= normal
-        count = _count_within(cols, x, bound, inlier)
+        count = _how_many_within(cols, x, bound)
         if count > best_count:
             best_count = count
             best[:] = x
