@@ -99,7 +99,9 @@ MAX_TRACK_POINTS = 256  # points of one ping a track stores, at most (module doc
 MAX_TRACK_CLOUDS = 24  # clouds a track stores, at most
 GATE_SIGMAS = 3.0
 MIN_OVERLAP = 6  # points in the part both pings could see, at least, to compare there
-BRUTE_FORCE_PAIRS = 65_536  # query × reference points up to which ``nearest`` is brute force
+BRUTE_FORCE_PAIRS = 65_536  # query × reference points up to which local normals' k-NN is
+# brute force (in the same call as the normals)
+GRID_PAIRS = 16_384  # query × reference points above which ``nearest`` uses the grid
 _NO_MATCH = 1e9
 
 FieldOfView = Callable[[FloatArray, float, float, FloatArray], np.ndarray]
@@ -111,14 +113,15 @@ def nearest(ref: FloatArray, query: FloatArray, k: int = 1) -> tuple[FloatArray,
     """``cKDTree(ref).query(query, k)``: the distances and indices, (n,) for k = 1, else
     (n, k), of the k points of ``ref`` (m, 3) nearest to each of ``query`` (n, 3), in numba
     (the same distances and, but for equally near points, indices; no tree to build): up
-    to n·m = ``BRUTE_FORCE_PAIRS`` by brute force (``_kernels.nearest``; measured: 6
-    against 60 us at 50 × 50 points, 104 against 170 us at 256 × 256), else on a uniform
-    grid (``_kernels.grid_nearest``; measured, points on a cylinder: 5.1 against 10.8 ms
-    for 29k queries in 256 points, 0.9 against 5.8 ms for 256 queries in 29k, k = 10)."""
+    to n·m = ``GRID_PAIRS`` by brute force (``_kernels.nearest``; measured: 6 against 60
+    us at 50 × 50 points), else on a uniform grid (``_kernels.grid_nearest``; measured,
+    points on a cylinder: 80 against 165 us brute force at 256 × 256, 72 against 102 at
+    128 × 256, 31 against 27 at 100 × 100; 5.1 against cKDTree's 10.8 ms for 29k
+    queries in 256 points, 0.9 against 5.8 ms for 256 queries in 29k, k = 10)."""
     from evade3d.perception import _kernels  # numba: imported on first use only
 
     ref, query = np.ascontiguousarray(ref), np.ascontiguousarray(query)
-    if len(ref) * len(query) > BRUTE_FORCE_PAIRS:
+    if len(ref) * len(query) > GRID_PAIRS:
         d, j = _kernels.grid_nearest(ref, query, k, np.inf)
     else:
         d, j = _kernels.nearest(ref, query, k)
