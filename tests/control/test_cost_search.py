@@ -155,7 +155,9 @@ def test_first_two_are_lexsorts_first_two():
             k[k == 0] *= rng.choice([-1.0, 1.0], size=int((k == 0).sum()))  # -0.0 and 0.0
             keys.append(k)
         order = np.lexsort((np.arange(n), *keys[::-1]))
-        assert first_two(tuple(keys)) == (order[0], order[1] if n > 1 else order[0])
+        want = (order[0], order[1] if n > 1 else order[0])
+        assert first_two(tuple(keys)) == want
+        assert first_two(tuple(keys), compiled=True) == want
 
 
 def test_lowest_are_the_first_rows_of_a_stable_sort():

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from evade3d.control.goal import _angle, _norm, goal_command
+from evade3d.control.goal import _angle, goal_command, vector_norm
 from evade3d.geometry import angle_between
 
 Q = np.zeros(3)
@@ -40,7 +40,7 @@ def test_zero_velocity_heads_to_goal():
     assert branch == "goal"
 
 
-def test_its_angle_and_norm_are_numpys_bit_for_bit():
+def test_its_angle_andvector_norm_are_numpys_bit_for_bit():
     rng = np.random.default_rng(0)
     for i in range(20_000):
         a = rng.normal(size=3) * 10.0 ** rng.uniform(-3, 3)
@@ -48,4 +48,4 @@ def test_its_angle_and_norm_are_numpys_bit_for_bit():
         if i % 3 == 0:  # nearly parallel: the cross product's rounding matters
             b = a * rng.uniform(0.5, 2.0) + rng.normal(size=3) * 1e-9
         assert _angle(a, b) == angle_between(a, b)
-        assert _norm(a) == float(np.linalg.norm(a))
+        assert vector_norm(a) == float(np.linalg.norm(a))

@@ -202,7 +202,7 @@ def intrusion(position, cands, points, velocities, radii, escape_time, out):
 
 @_jit
 def cost_terms(
-    vel, along_heading, along_goal, turn_sign, yaw_off, v_norm, max_speed, turn_scale,
+    vel, along_heading, along_goal, yaw_off, v_norm, max_speed, turn_scale,
     speed_scale, half_turn, colregs_on, last_turn, depth_on, z0, zd, depth_now, depth_scale,
     dt, g0, g1, last_side, out,
 ):  # fmt: skip
@@ -218,7 +218,7 @@ def cost_terms(
         out[3, i] = 1.0 - speed / max_speed
         starboard = min(max(yaw_off[i] / half_turn, -1.0), 1.0)
         out[4, i] = 0.5 * (1.0 - starboard) if colregs_on else 0.0
-        t = turn_sign[i]
+        t = np.sign(np.rint(yaw_off[i] * 1e6) / 1e6)  # _turn_sign: np.round(yaw_off, 6)
         out[5, i] = 1.0 if last_turn != 0 and t != 0 and t != last_turn else 0.0
         out[6, i] = (abs(z0 + z * dt - zd) - depth_now) / depth_scale if depth_on else 0.0
         cross_z = g0 * y - g1 * x
@@ -231,16 +231,47 @@ def cost_terms(
 
 @_jit
 def clear_of_surface(vel, z0, dt, max_turn_rate, top, out):
-    """``CostSearch._clear_of_surface`` per candidate, in numpy's order of operations."""
+    """``CostSearch._clear_of_surface`` per candidate, in numpy's order of operations.
+    The levelling time lies in [0, arcsin(1)/α], under 2/α: a climb that ends the step
+    below ``top`` or stays above it even after 2/α is decided without the arcsin."""
+    longest = 2.0 / max_turn_rate
     for i in range(vel.shape[0]):
         x, y, z = vel[i, 0], vel[i, 1], vel[i, 2]
-        speed = max(np.sqrt(x * x + y * y + z * z), 1e-12)
         climb = max(-z, 0.0)
-        level_time = 0.0  # arcsin(0)
-        if climb > 0.0:
+        if climb == 0.0:  # level_time = arcsin(0) = 0
+            out[i] = z0 - climb * (dt + 0.0) >= top or z0 < top
+        elif z0 - climb * dt < top:
+            out[i] = False
+        elif z0 - climb * (dt + longest) >= top:
+            out[i] = True
+        else:
+            speed = max(np.sqrt(x * x + y * y + z * z), 1e-12)
             level_time = np.arcsin(min(max(climb / speed, 0.0), 1.0)) / max_turn_rate
-        z_end = z0 - climb * (dt + level_time)
-        out[i] = z_end >= top or (climb == 0.0 and z0 < top)
+            out[i] = z0 - climb * (dt + level_time) >= top
+
+
+@_inline
+def _row_before(keys, a, b):
+    """Column a of ``keys`` comes before column b: lexicographic over the rows, NaN after
+    every number (two NaN alike), then the column."""
+    for r in range(keys.shape[0]):
+        x, y = keys[r, a], keys[r, b]
+        if x == y or (x != x and y != y):
+            continue
+        return y != y or x < y
+    return a < b
+
+
+@_jit
+def first_two(keys):
+    """``cost_search.first_two`` of the rows of ``keys`` (k, n) in one pass."""
+    best, runner = 0, -1
+    for j in range(1, keys.shape[1]):
+        if _row_before(keys, j, best):
+            best, runner = j, best
+        elif runner < 0 or _row_before(keys, j, runner):
+            runner = j
+    return best, runner if runner >= 0 else best
 
 
 @_jit

@@ -74,7 +74,7 @@ from functools import lru_cache
 import numpy as np
 
 from evade3d.control.compiled import CompiledChecker
-from evade3d.control.goal import goal_command
+from evade3d.control.goal import goal_command, vector_norm
 from evade3d.control.limits import SpeedWindow
 from evade3d.control.search import (
     DirectionGrid,
@@ -269,10 +269,15 @@ def _lowest(values: FloatArray, k: int) -> np.ndarray:
     return out
 
 
-def first_two(keys: tuple[np.ndarray, ...]) -> tuple[int, int]:
+def first_two(keys: tuple[np.ndarray, ...], compiled: bool = False) -> tuple[int, int]:
     """The first two rows in lexicographic order of ``keys`` (most significant first, then
     the row index; NaN after every number), as ``np.lexsort`` ranks them, without sorting
-    every row. One row: that row twice."""
+    every row. One row: that row twice. ``compiled``: the same in one pass of a numba
+    kernel (``_kernels.first_two``)."""
+    if compiled:
+        from evade3d.control import _kernels
+
+        return _kernels.first_two(np.vstack(keys).astype(float, copy=False))
     rows = np.arange(len(keys[0]))
     first = _first(keys, rows)
     rest = rows[rows != first]
@@ -346,6 +351,7 @@ class CostSearch:
     def __call__(self, s: Situation) -> Decision:
         vel, yaw_off, pitch_off = self.candidates(s)
         n = len(vel)
+        compiled = s.config.implementation == "compiled"
         wet = self._below_surface(s, vel)
         under = wet & self._clear_of_surface(s, vel)  # the surface as a boundary (Lemma 1)
         goal_safe = bool(under[0] and s.checker.safe_mask(vel[:1])[0])
@@ -370,7 +376,7 @@ class CostSearch:
                 s, vel, np.array([0]), (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
             )
         if safe.any():
-            best, runner = first_two((~safe, cost))
+            best, runner = first_two((~safe, cost), compiled)
             if nothing_seen:  # the goal command first
                 best, runner = 0, best if best != 0 else runner
             branch = "goal" if safe[0] and best == 0 else "cost"
@@ -390,7 +396,6 @@ class CostSearch:
                 np.full(len(s.points), s.safety_radius),
                 4 * self.max_representatives,
             )
-            compiled = s.config.implementation == "compiled"
             hard_intrusion = near_term_intrusion(
                 s.position, vel, *hard, ESCAPE_STEPS * s.dt, compiled=compiled
             )
@@ -404,7 +409,8 @@ class CostSearch:
                     -t_rank,
                     -np.round(margin, 6),
                     cost,
-                )
+                ),
+                compiled,
             )
             branch = "fallback"
         side = int(terms["_side"][best])
@@ -578,6 +584,13 @@ class CostSearch:
         cost[rows] = sum(wk * terms[k][rows] for k, wk in self._weighted)
 
     @staticmethod
+    def _moving(s: Situation) -> bool:
+        """Some point is faster than ``MOVING_SPEED`` (on a moving obstacle)."""
+        if not len(s.points):
+            return False
+        return bool((np.linalg.norm(s.point_velocities, axis=1) > MOVING_SPEED).any())
+
+    @staticmethod
     def _clear_of_surface(s: Situation, vel: FloatArray) -> np.ndarray:
         """Candidates after which the vehicle can still level off r below ``min_depth``:
         climbing at v_z for this step and then while the pitch comes back to level at the
@@ -620,27 +633,25 @@ class CostSearch:
         """Every cost term but clearance (which needs the points), per candidate."""
         lim = s.limits
         g = s.goal - s.position
-        g_hat = g / max(np.linalg.norm(g), 1e-9)
-        v_norm = float(np.linalg.norm(s.velocity))
+        g_hat = g / max(vector_norm(g), 1e-9)
+        v_norm = vector_norm(s.velocity)
         h = s.velocity / v_norm if v_norm > 0 else g_hat
-        moving = len(s.points) and bool(
-            (np.linalg.norm(s.point_velocities, axis=1) > MOVING_SPEED).any()
-        )
-        turn_sign = _turn_sign(yaw_off)
+        colregs = goal_conflicts and self._moving(s)
         if s.config.implementation == "compiled":
             from evade3d.control import _kernels
 
             out = np.empty((len(_TERMS), len(vel)))
             z0, zd = float(s.position[2]), s.designated_depth
             _kernels.cost_terms(
-                vel, vel @ h, vel @ g_hat, turn_sign, yaw_off, v_norm, float(lim.max_speed),
+                vel, vel @ h, vel @ g_hat, yaw_off, v_norm, float(lim.max_speed),
                 max(s.turn_limit, 1e-12), max(lim.max_accel * s.dt, 1e-12),
-                0.5 * s.turn_limit, bool(moving and goal_conflicts), float(self._turn),
+                0.5 * s.turn_limit, colregs, float(self._turn),
                 zd is not None, z0, float(zd or 0.0), abs(z0 - (zd or 0.0)),
                 float(lim.max_speed * s.dt), float(s.dt), float(g_hat[0]), float(g_hat[1]),
                 float(self._side), out,
             )  # fmt: skip
             return dict(zip(_TERMS, out, strict=True))
+        turn_sign = _turn_sign(yaw_off)
         speed = np.linalg.norm(vel, axis=1)
         cos_turn = np.clip(vel @ h / np.maximum(speed, 1e-12), -1.0, 1.0)
         terms = {
@@ -651,9 +662,7 @@ class CostSearch:
         }
         # 0 for a starboard turn of at least α·dt/2, 1/2 straight or pitch only, 1 port
         starboard = np.clip(yaw_off / (0.5 * s.turn_limit), -1.0, 1.0)
-        terms["colregs"] = (
-            0.5 * (1.0 - starboard) if moving and goal_conflicts else np.zeros(len(vel))
-        )
+        terms["colregs"] = 0.5 * (1.0 - starboard) if colregs else np.zeros(len(vel))
         terms["reversal"] = (
             ((turn_sign != 0) & (turn_sign != self._turn)).astype(float)
             if self._turn

@@ -24,8 +24,8 @@ def goal_command(
     the goal v_d = v_d,t + v_d,n of Eqs. (22)–(26).
     """
     g_q = goal - position
-    dist = _norm(g_q)
-    speed = _norm(velocity)
+    dist = vector_norm(g_q)
+    speed = vector_norm(velocity)
     if dist == 0.0:
         direction = velocity / speed if speed > 0.0 else np.array([1.0, 0.0, 0.0])
         return desired_speed * direction, "goal"
@@ -34,18 +34,20 @@ def goal_command(
     h = velocity / speed
     tangential = desired_speed * np.cos(turn_limit) * h  # Eq. (24)
     normal = g_q - np.dot(g_q, h) * h  # G_q − G_q,pro, Eq. (26)
-    norm = _norm(normal)
+    norm = vector_norm(normal)
     if norm <= 1e-12 * dist:
         # Goal straight behind: any normal is as good; turn right in the horizontal plane.
         normal = np.array([-h[1], h[0], 0.0])
-        norm = _norm(normal)
+        norm = vector_norm(normal)
         if norm == 0.0:
             normal, norm = np.array([0.0, 1.0, 0.0]), 1.0
     return tangential + desired_speed * np.sin(turn_limit) * normal / norm, "max-turn"  # (22)
 
 
-def _norm(x: FloatArray) -> float:
-    """``np.linalg.norm`` of a float vector: the same root of the same dot product."""
+def vector_norm(x: FloatArray) -> float:
+    """``np.linalg.norm`` of a vector (as float64): the same root of the same dot product,
+    without its checks."""
+    x = np.asarray(x, dtype=float)
     return math.sqrt(x.dot(x))
 
 
@@ -55,4 +57,4 @@ def _angle(a: FloatArray, b: FloatArray) -> float:
     a0, a1, a2 = a.tolist()
     b0, b1, b2 = b.tolist()
     cross = np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-    return float(np.arctan2(_norm(cross), np.dot(a, b)))
+    return float(np.arctan2(vector_norm(cross), np.dot(a, b)))
