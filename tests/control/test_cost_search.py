@@ -171,28 +171,25 @@ def test_lowest_are_the_first_rows_of_a_stable_sort():
         np.testing.assert_array_equal(_lowest(values, k), want)
 
 
-def test_select_puts_the_kth_row_of_a_stable_sort_in_place():
+def test_buckets_order_the_rows_by_their_bound():
     from evade3d.control import _kernels
 
     rng = np.random.default_rng(8)
     for _ in range(500):
-        n = int(rng.integers(1, 60))
-        key_of_row = rng.integers(-3, 4, size=n).astype(float)  # ties, broken by the row
-        rows = rng.permutation(n)
-        keys = key_of_row[rows]
-        lo = int(rng.integers(0, n))
-        hi = int(rng.integers(lo + 1, n + 1))
-        k = int(rng.integers(lo, hi))
-        got_keys, got_rows = keys.copy(), rows.copy()
-        _kernels.select(got_keys, got_rows, lo, hi, k)
-        rank = np.lexsort((rows[lo:hi], keys[lo:hi]))
-        want = rows[lo:hi][rank]
-        assert got_rows[k] == want[k - lo]
-        assert set(got_rows[lo:k]) == set(want[: k - lo])
-        assert sorted(got_rows[lo:hi]) == sorted(rows[lo:hi])
-        np.testing.assert_array_equal(got_keys, key_of_row[got_rows])
-        np.testing.assert_array_equal(got_rows[:lo], rows[:lo])
-        np.testing.assert_array_equal(got_rows[hi:], rows[hi:])
+        n = int(rng.integers(1, 80))
+        bound = rng.integers(-3, 4, size=n) * rng.uniform(0.1, 10.0)  # ties
+        bound[rng.random(n) < 0.05] = np.nan
+        count = int(rng.integers(1, 12))
+        rows, starts, least = _kernels.buckets(bound, count)
+        assert sorted(rows) == list(range(n)) and starts[0] == 0 and starts[-1] == n
+        which = np.repeat(np.arange(count), np.diff(starts))[np.argsort(rows)]
+        finite = ~np.isnan(bound)
+        assert np.all(which[~finite] == count - 1)
+        for b in range(count):
+            mine = bound[rows[starts[b] : starts[b + 1]]]
+            mine = mine[~np.isnan(mine)]
+            assert least[b] == (mine.min() if len(mine) else np.inf)
+            assert np.all(mine < bound[finite & (which > b)].min(initial=np.inf))
 
 
 @pytest.mark.parametrize("n", [40, 300], ids=["points", "octree"])
@@ -200,22 +197,56 @@ def test_compiled_search_chooses_as_the_search_loop(n, monkeypatch):
     from evade3d.control.compiled import CompiledChecker
 
     rng = np.random.default_rng(9)
-    cfg = CFG.model_copy(update={"implementation": "compiled"})
-    for _ in range(20):
-        pts = Q + [0.0, 60.0, 0.0] + rng.normal(size=(n, 3)) * rng.uniform(2, 20)
-        vo = rng.normal(size=(n, 3)) * rng.uniform(0, 2)
+    cfg = ControllerConfig(method="evade3d", implementation="compiled")  # the default grid
+    for trial in range(40):
+        blob = Q + [0.0, 60.0, 0.0] + rng.normal(size=(n // 2, 3)) * rng.uniform(2, 20)
+        y, z = rng.uniform(-40, 40, size=(2, n - n // 2))
+        wall = Q + np.column_stack([rng.uniform(-60, 60) + 0.3 * y, 90.0 + 0 * y, z])
+        pts = np.vstack([blob, wall])
+        vo = rng.normal(size=(n, 3)) * rng.uniform(0, 2) * (trial % 2)
         v = np.array([0.0, 6.0, 0.0]) + rng.normal(size=3)
+        goal = Q + rng.normal(size=3) * 400.0
         s = make_situation(
-            Q, v, GOAL, pts, vo, rng.uniform(5, 12, size=n), LIM, cfg, CompiledChecker,
+            Q, v, goal, pts, vo, rng.uniform(5, 12, size=n), LIM, cfg, CompiledChecker,
             safety_radius=5.0,
         )  # fmt: skip
-        fused_d = CostSearch()(s)
+        state = tuple(int(x) for x in rng.integers(-1, 2, size=2))
+        fused, loop = CostSearch(), CostSearch()
+        (fused._side, fused._turn), (loop._side, loop._turn) = state, state
+        fused_d = fused(s)
         monkeypatch.setattr(CostSearch, "_compiled_search", staticmethod(lambda s: False))
-        loop_d = CostSearch()(s)
+        loop_d = loop(s)
         monkeypatch.undo()
         np.testing.assert_array_equal(fused_d.command, loop_d.command)
         assert fused_d.branch == loop_d.branch
         assert fused_d.details == loop_d.details
+
+
+@pytest.mark.parametrize("kind", ["static-field", "gap", "crossing-right"])
+def test_compiled_search_chooses_as_the_search_loop_in_episodes(kind, monkeypatch):
+    from evade3d.evaluation.sweep import Task, episode_scenario
+    from evade3d.sim import simulate
+
+    fused_search = CostSearch._search_compiled
+    steps = []
+
+    def both(self, s, vel, under, bound, reps, terms, out):
+        loop_out = tuple(a.copy() for a in out)
+        self._search(
+            s, vel, under, bound, reps, {**terms, "clearance": terms["clearance"].copy()}, loop_out
+        )
+        fused_search(self, s, vel, under, bound, reps, terms, out)
+        rows = [first_two((~o[0], o[4])) for o in (out, loop_out)]
+        assert rows[0] == rows[1]
+        for a, b in zip(out, loop_out, strict=True):
+            np.testing.assert_array_equal(a[list(rows[0])], b[list(rows[1])])
+        assert out[0].any() == loop_out[0].any()
+        steps.append(rows[0])
+
+    monkeypatch.setattr(CostSearch, "_search_compiled", both)
+    sc = episode_scenario(Task("nominal", "evade3d", kind, 0), 0)
+    simulate(sc, seed=sc.seed)
+    assert len(steps) > 10
 
 
 def test_free_water_takes_the_goal_command():

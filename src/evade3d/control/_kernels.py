@@ -464,94 +464,80 @@ def cell_stats(start, p, r, v, u, horizon):
     return centre, slack, r_min, r_max
 
 
-@_inline
-def _precedes(keys, rows, a, b):
-    """Entry a comes before entry b in order of (key, row)."""
-    return keys[a] < keys[b] or (keys[a] == keys[b] and rows[a] < rows[b])
-
-
-@_inline
-def _swap(keys, rows, a, b):
-    keys[a], keys[b] = keys[b], keys[a]
-    rows[a], rows[b] = rows[b], rows[a]
-
-
 @_jit
-def select(keys, rows, lo, hi, k):
-    """Reorder the entries lo..hi-1 of ``keys`` and ``rows`` (parallel) so that entry k
-    is the one a sort by (key, row) puts there, those before it come before it and those
-    after it after (quickselect, median-of-three pivots)."""
-    while hi - lo > 2:
-        mid = (lo + hi) // 2
-        if _precedes(keys, rows, mid, lo):
-            _swap(keys, rows, mid, lo)
-        if _precedes(keys, rows, hi - 1, mid):
-            _swap(keys, rows, hi - 1, mid)
-            if _precedes(keys, rows, mid, lo):
-                _swap(keys, rows, mid, lo)
-        _swap(keys, rows, mid, hi - 1)  # the median of three last, as the pivot
-        at = lo
-        for j in range(lo, hi - 1):
-            if _precedes(keys, rows, j, hi - 1):
-                _swap(keys, rows, j, at)
-                at += 1
-        _swap(keys, rows, at, hi - 1)
-        if at == k:
-            return
-        if at < k:
-            lo = at + 1
-        else:
-            hi = at
-    if hi - lo == 2 and _precedes(keys, rows, lo + 1, lo):
-        _swap(keys, rows, lo, lo + 1)
+def buckets(bound, count):
+    """The rows grouped into ``count`` buckets of equal width in ``bound`` (NaN in the
+    last): (rows bucket by bucket, each bucket's first index into them (count + 1), each
+    bucket's least bound, inf if empty). Every row of a bucket has a lower bound than
+    those of later buckets (the bucket is monotonic in the bound)."""
+    n = bound.shape[0]
+    low, high = np.inf, -np.inf
+    for x in bound:
+        low, high = min(low, x), max(high, x)
+    scale = count / (high - low) if high > low else 0.0
+    which = np.empty(n, dtype=np.int64)
+    starts = np.zeros(count + 1, dtype=np.int64)
+    least = np.full(count, np.inf)
+    for i in range(n):
+        x = bound[i]
+        b = count - 1
+        at = (x - low) * scale  # >= 0, or NaN
+        if at < count - 1:
+            b = int(at)
+        which[i] = b
+        starts[b + 1] += 1
+        if x < least[b]:
+            least[b] = x
+    for b in range(count):
+        starts[b + 1] += starts[b]
+    rows = np.empty(n, dtype=np.int64)
+    fill = starts[:-1].copy()
+    for i in range(n):
+        rows[fill[which[i]]] = i
+        fill[which[i]] += 1
+    return rows, starts, least
 
 
 @_jit
 def search(
     bound, under, position, vel, tree, points, velocities, radii, horizon, escape_time,
-    r_min, weights, terms, clearance_row, first_batch, max_batch, safe, ttc, margin,
-    intrusion, cost,
+    r_min, weights, terms, clearance_row, num_buckets, safe, ttc, margin, intrusion, cost,
 ):  # fmt: skip
-    """``CostSearch._search`` in one call: the candidates in order of ``bound`` (ties
-    by row; a quickselect per batch, no sort) in batches of ``first_batch`` doubling to
-    ``max_batch``; of a batch, those ``under`` the surface are tested by ``tree_counts``
-    (``tree``: its arguments from h to r2) and the safe ones scored by ``score``, until
-    the least bound left exceeds the second least cost found by more than 1e-9. A row
-    whose own bound does, once two are found, is skipped (neither tested nor scored: it
-    can be neither the best nor the runner-up), so ``safe``, ``ttc``, ``margin``,
-    ``intrusion`` and ``cost`` are the loop's for every row that can be either."""
-    n = bound.shape[0]
-    keys, order = bound.copy(), np.arange(n)  # rows lo.. are the ones left
-    rows = np.empty(n, dtype=np.int64)
-    counts = np.empty(n, dtype=np.int64)
-    lo, batch = 0, first_batch
+    """``CostSearch._search`` in one call, in another order: the candidates bucket by
+    bucket of ``bound`` (``buckets``; one bucket checks every row); of a bucket, those
+    ``under`` the surface are tested by ``tree_counts`` (``tree``: its arguments from h
+    to r2) and the safe ones scored by ``score``. Once two safe ones are found, a row
+    whose bound exceeds the second least cost found by more than 1e-9 is skipped, and
+    the search stops at a bucket whose least bound does: such a row can be neither the
+    best nor the runner-up (its cost is at least its bound). So ``safe``, ``ttc``,
+    ``margin``, ``intrusion`` and ``cost`` are the loop's for every row that can be
+    either, and every row is checked when fewer than two are safe."""
+    rows, starts, least_bound = buckets(bound, num_buckets)
+    batch = np.empty(bound.shape[0], dtype=np.int64)
+    counts = np.empty(bound.shape[0], dtype=np.int64)
+    h, mg, top, centre, u, slack, lo_r, hi_r, cells, first, kids, start, num, rel, vo, r2 = tree
     found, least, second = 0, np.inf, np.inf
-    while lo < n:
-        k = min(batch, n - lo)
-        if k < n - lo:  # the next batch first, then the least bound left
-            select(keys, order, lo, n, lo + k)
+    for b in range(num_buckets):
+        if found >= 2 and least_bound[b] > second + 1e-9 and starts[b + 1] > starts[b]:
+            break  # a bucket, not empty, whose least bound is beyond: so are the rest
         m = 0
-        for row in order[lo : lo + k]:
+        for row in rows[starts[b] : starts[b + 1]]:
             if under[row] and not (found >= 2 and bound[row] > second + 1e-9):
-                rows[m] = row
+                batch[m] = row
                 m += 1
-        h, mg, top, centre, u, slack, lo_r, hi_r, cells, first, kids, start, num, rel, vo, r2 = tree
         tree_counts(
-            vel[rows[:m]], h, mg, top, centre, u, slack, lo_r, hi_r, cells, first, kids, start,
-            num, rel, vo, r2, 1, counts[:m],
+            vel[batch[:m]], h, mg, top, centre, u, slack, lo_r, hi_r, cells, first, kids,
+            start, num, rel, vo, r2, 1, counts[:m],
         )  # fmt: skip
-        ok = rows[:m][counts[:m] == 0]
+        ok = batch[:m][counts[:m] == 0]
         safe[ok] = True
         score(
             position, vel, ok, points, velocities, radii, horizon, escape_time, r_min, weights,
             terms, clearance_row, ttc, margin, intrusion, cost,
         )  # fmt: skip
-        for row in ok:  # the two least costs found (np.partition's second)
+        for row in ok:  # the two least costs found
             found += 1
             if cost[row] < least:
                 least, second = cost[row], least
             elif cost[row] < second:
                 second = cost[row]
-        lo, batch = lo + batch, min(2 * batch, max_batch)
-        if lo < n and found >= 2 and keys[lo] > second + 1e-9:
-            break

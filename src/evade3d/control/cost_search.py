@@ -93,6 +93,7 @@ ESCAPE_STEPS = 3  # steps ahead in which an unsafe candidate's intrusion is weig
 REPRESENTATIVES = 256  # points standing in for the cloud in the cost terms (x4 if none safe)
 _FIRST_BATCH = 64  # candidates checked first, in order of their cost bound (then doubling)
 _MAX_BATCH = 1024
+_BUCKET_ROWS = 64  # compiled: candidates per bucket of the bound, on average
 
 
 @dataclass(frozen=True)
@@ -510,8 +511,8 @@ class CostSearch:
         terms: dict[str, FloatArray],
         out: tuple[np.ndarray, FloatArray, FloatArray, FloatArray, FloatArray],
     ) -> None:
-        """``_search`` in one call of ``_kernels.search``: the same batches, less the
-        rows that can be neither the best nor the runner-up."""
+        """``_search`` in one call of ``_kernels.search``: the candidates in buckets of
+        their bound, the rows that can be neither the best nor the runner-up skipped."""
         from evade3d.control import _kernels
 
         _kernels.search(
@@ -519,7 +520,7 @@ class CostSearch:
             s.checker.traversal(), *(np.ascontiguousarray(a, dtype=float) for a in reps),
             float(s.horizon), float(ESCAPE_STEPS * s.dt), float(s.point_radii.min()),
             self._weights, tuple(terms[k] for k, _ in self._weighted), self._clearance_row,
-            len(vel) if s.explain else _FIRST_BATCH, _MAX_BATCH, *out,
+            1 if s.explain else max(1, len(vel) // _BUCKET_ROWS), *out,
         )  # fmt: skip
 
     @staticmethod
