@@ -506,7 +506,8 @@ def search(
     """``CostSearch._search`` in one call, in another order: the candidates bucket by
     bucket of ``bound`` (``buckets``; one bucket checks every row); of a bucket, those
     ``under`` the surface are tested by ``tree_counts`` (``tree``: its arguments from h
-    to r2) and the safe ones scored by ``score``. Once two safe ones are found, a row
+    to r2; ``brute_counts`` on a tree of one cell, the same counts) and the safe ones
+    scored by ``score``. Once two safe ones are found, a row
     whose bound exceeds the second least cost found by more than 1e-9 is skipped, and
     the search stops at a bucket whose least bound does: such a row can be neither the
     best nor the runner-up (its cost is at least its bound). So ``safe``, ``ttc``,
@@ -525,10 +526,13 @@ def search(
             if under[row] and not (found >= 2 and bound[row] > second + 1e-9):
                 batch[m] = row
                 m += 1
-        tree_counts(
-            vel[batch[:m]], h, mg, top, centre, u, slack, lo_r, hi_r, cells, first, kids,
-            start, num, rel, vo, r2, 1, counts[:m],
-        )  # fmt: skip
+        if num.shape[0] == 1:  # one cell: its points in order, without the traversal
+            brute_counts(vel[batch[:m]], rel, vo, r2, h, 1, counts[:m])
+        else:
+            tree_counts(
+                vel[batch[:m]], h, mg, top, centre, u, slack, lo_r, hi_r, cells, first,
+                kids, start, num, rel, vo, r2, 1, counts[:m],
+            )  # fmt: skip
         ok = batch[:m][counts[:m] == 0]
         safe[ok] = True
         score(
