@@ -160,6 +160,19 @@ def test_first_two_are_lexsorts_first_two():
         assert first_two(tuple(keys), compiled=True) == want
 
 
+def test_first_two_of_the_safe_rows_are_first_two():
+    from evade3d.control.cost_search import _first_two_safe
+
+    rng = np.random.default_rng(10)
+    for _ in range(2000):
+        n = int(rng.integers(1, 12))
+        safe = rng.random(n) < rng.uniform(0.0, 1.0)
+        cost = rng.integers(-2, 3, size=n).astype(float)  # ties
+        cost[rng.random(n) < 0.2] = np.nan
+        for compiled in (False, True):
+            assert _first_two_safe(safe, cost, compiled) == first_two((~safe, cost))
+
+
 def test_lowest_are_the_first_rows_of_a_stable_sort():
     rng = np.random.default_rng(6)
     for _ in range(500):

@@ -247,6 +247,12 @@ def _directions(turn_limit: float, grid: int) -> DirectionGrid:
     return direction_grid(offsets, offsets, turn_limit)
 
 
+@lru_cache(maxsize=8)
+def _kept(turn_limit: float, grid: int) -> np.ndarray:
+    """The rows ``_directions``' mask keeps, as indices (faster to take than a mask)."""
+    return np.flatnonzero(_directions(turn_limit, grid).keep)
+
+
 @lru_cache(maxsize=16)
 def _offsets(turn_limit: float, grid: int, num_speeds: int) -> tuple[FloatArray, FloatArray]:
     """(yaw, pitch) offsets of the candidates at ``num_speeds`` speeds, the goal
@@ -283,6 +289,16 @@ def first_two(keys: tuple[np.ndarray, ...], compiled: bool = False) -> tuple[int
     first = _first(keys, rows)
     rest = rows[rows != first]
     return first, _first(keys, rest) if len(rest) else first
+
+
+def _first_two_safe(safe: np.ndarray, cost: FloatArray, compiled: bool) -> tuple[int, int]:
+    """``first_two((~safe, cost))``: with two or more safe rows, the first two of those
+    by cost alone (the safe rows keep their order)."""
+    rows = np.flatnonzero(safe)
+    if len(rows) < 2:
+        return first_two((~safe, cost), compiled)
+    best, runner = first_two((cost[rows],), compiled)
+    return int(rows[best]), int(rows[runner])
 
 
 def _first(keys: tuple[np.ndarray, ...], rows: np.ndarray) -> int:
@@ -328,7 +344,8 @@ class CostSearch:
         directions = _directions(s.turn_limit, s.config.grid)
         speed_values = speeds(window, s.config.grid)
         rot = rot_yaw_pitch(s.psi, s.theta)
-        dirs = (directions.local @ rot.T)[directions.keep]  # as grid_candidates
+        kept = _kept(s.turn_limit, s.config.grid)
+        dirs = (directions.local @ rot.T)[kept]  # as grid_candidates (rows of its mask)
         goal_cmd, _ = goal_command(
             s.position, s.velocity, s.goal, window.high, self._goal_turn_limit(s)
         )
@@ -377,7 +394,7 @@ class CostSearch:
                 s, vel, np.array([0]), (pts, pvel, prad), terms, cost, (ttc, margin, intrusion)
             )
         if safe.any():
-            best, runner = first_two((~safe, cost), compiled)
+            best, runner = _first_two_safe(safe, cost, compiled)
             if nothing_seen:  # the goal command first
                 best, runner = 0, best if best != 0 else runner
             branch = "goal" if safe[0] and best == 0 else "cost"
