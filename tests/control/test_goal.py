@@ -40,7 +40,7 @@ def test_zero_velocity_heads_to_goal():
     assert branch == "goal"
 
 
-def test_its_angle_andvector_norm_are_numpys_bit_for_bit():
+def test_its_angle_and_vector_norm_are_numpys_bit_for_bit():
     rng = np.random.default_rng(0)
     for i in range(20_000):
         a = rng.normal(size=3) * 10.0 ** rng.uniform(-3, 3)
