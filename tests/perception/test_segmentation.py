@@ -230,6 +230,10 @@ def test_beam_cells_must_match_the_points():
         euclidean_clusters(pts, SENSOR, COARSE, BeamGrid(4, 4, np.array([0, 1])))
     with pytest.raises(ValueError, match=r"cells 0\.\.16 outside the 4 x 4 grid"):
         euclidean_clusters(pts, SENSOR, COARSE, BeamGrid(4, 4, np.array([0, 1, 16])))
+    from evade3d.perception.segmentation import grid_neighbours
+
+    with pytest.raises(ValueError, match=r"cells -1\.\.1 outside the 4 x 4 grid"):
+        grid_neighbours(BeamGrid(4, 4, np.array([0, 1, -1])))
 
 
 def test_joined_pairs_compiled_are_the_k_d_tree_ones_either_side_of_the_brute_force_bound():

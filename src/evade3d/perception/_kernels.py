@@ -3,8 +3,9 @@
 
 Segmentation: ``same_surface`` is ``segmentation.oblique_pairs``' test of one pair of
 neighbouring beams (the β rule and the gap), pair by pair; ``beam_cells`` the beam of each
-point (``segmentation.BeamGrid``); ``grid_pairs`` walks the beam grid of
-``segmentation.grid_neighbours``; ``joined_pairs`` is ``cKDTree.query_pairs`` and the
+point (``segmentation.BeamGrid``); ``beam_pairs`` is ``segmentation.grid_neighbours``
+(``grid_pairs`` walks its padded grid); ``beam_clusters`` a small ping's whole
+clustering in one call; ``joined_pairs`` is ``cKDTree.query_pairs`` and the
 clustering distance's test by brute force for a small ping; ``components`` labels the
 connected components of an edge list by union–find, numbered by first appearance (what
 ``scipy.sparse.csgraph.connected_components`` and a renumbering give), ``graph_components``
@@ -142,17 +143,12 @@ def joined_pairs(points, ranges, radius, factor, floor):
 
 
 @_jit
-def beam_clusters(points, sensor, cell, rows, cols, bound, beta_min, max_gap, factor, floor):
-    """``segmentation.euclidean_clusters`` of a ping with its beam grid in one call: the
-    ranges, the oblique pairs of neighbouring beams (``grid_pairs``, ``same_surface``;
-    a beam's first point stands for it), the pairs within their clustering distance
-    (``joined_pairs``, radius at the largest range) and their components; the same
-    pairs, so the same labels (the components do not depend on the pairs' order)."""
-    n = points.shape[0]
-    rel = points - sensor
-    ranges = row_norms(rel)
-    u = rel / np.maximum(ranges, 1e-9).reshape(n, 1)
-    width = cols + 4  # two beams of padding on every side, as grid_neighbours pads
+def beam_pairs(cell, rows, cols):
+    """``segmentation.grid_neighbours``: the beam ``cell`` (n,) of each point on the
+    ``rows`` × ``cols`` grid, padded by two beams on every side (no bounds checks); a
+    beam's first point stands for it; the pairs of ``grid_pairs``' walk, (i, j), i < j."""
+    n = cell.shape[0]
+    width = cols + 4
     grid = np.full((rows + 4) * width, -1, dtype=np.int64)
     at = (cell // cols + 2) * width + cell % cols + 2
     first = np.empty(n, dtype=np.int64)
@@ -163,8 +159,23 @@ def beam_clusters(points, sensor, cell, rows, cols, bound, beta_min, max_gap, fa
             first[owned] = p
             owned += 1
     first = first[:owned]
-    steps = np.array([1, width - 1, width, width + 1])
-    oi, oj = grid_pairs(at[first], first, grid, steps)
+    steps = np.array([1, width - 1, width, width + 1])  # right, and the three below
+    i, j = grid_pairs(at[first], first, grid, steps)
+    return np.minimum(i, j), np.maximum(i, j)
+
+
+@_jit
+def beam_clusters(points, sensor, cell, rows, cols, bound, beta_min, max_gap, factor, floor):
+    """``segmentation.euclidean_clusters`` of a ping with its beam grid in one call: the
+    ranges, the oblique pairs of neighbouring beams (``beam_pairs``, ``same_surface``),
+    the pairs within their clustering distance (``joined_pairs``, radius at the largest
+    range) and their components; the same pairs, so the same labels (the components do
+    not depend on the pairs' order)."""
+    n = points.shape[0]
+    rel = points - sensor
+    ranges = row_norms(rel)
+    u = rel / np.maximum(ranges, 1e-9).reshape(n, 1)
+    oi, oj = beam_pairs(cell, rows, cols)
     keep = np.empty(oi.shape[0], dtype=np.bool_)
     same_surface(u, points, ranges, oi, oj, bound, beta_min, max_gap, keep)
     ji, jj = joined_pairs(points, ranges, max(factor * ranges.max(), floor), factor, floor)
@@ -1003,6 +1014,7 @@ def _warm_up() -> None:
         np.ones((4, 2)), np.zeros((4, 2), dtype=np.int64), np.ones(4), 0.5, 1.0, 0.1, i, i
     )
     grid_pairs(i, i, np.full(16, -1, dtype=np.int64), np.array([1, 4], dtype=np.int64))
+    beam_pairs(np.arange(4), 2, 2)
     in_view(p, 2.0, 1.0, 1.0)
     joined_pairs(p, np.ones(4), 1.5, 0.5, 1.0)
     beam_cells(p, 3.0, 3.0, 4, 4)

@@ -187,15 +187,10 @@ def _beam_clusters(
     one numba call (``_kernels.beam_clusters``: the same pairs, the same labels)."""
     from evade3d.perception import _kernels  # numba: imported on first use only
 
-    cell = np.asarray(beams.cell, dtype=np.int64)
-    if cell.min() < 0 or cell.max() >= beams.rows * beams.cols:  # the kernel cannot check
-        raise ValueError(
-            f"beams: cells {cell.min()}..{cell.max()} outside the {beams.rows} x {beams.cols} grid"
-        )
     labels, k = _kernels.beam_clusters(
         np.ascontiguousarray(points, dtype=float),
         np.asarray(sensor, dtype=float),
-        cell,
+        _checked_cells(beams),
         beams.rows,
         beams.cols,
         2.0 * math.sin(NEIGHBOUR_SPACINGS * ray_spacing / 2.0),  # as oblique_pairs
@@ -316,27 +311,24 @@ class BeamGrid:
         return cls(rows, cols, cell)
 
 
+def _checked_cells(beams: BeamGrid) -> NDArray[np.int64]:
+    """The beam cells as int64, each on the grid (the kernels index with them unchecked)."""
+    cell = np.asarray(beams.cell, dtype=np.int64)
+    if len(cell) and (cell.min() < 0 or cell.max() >= beams.rows * beams.cols):
+        raise ValueError(
+            f"beams: cells {cell.min()}..{cell.max()} outside the {beams.rows} x {beams.cols} grid"
+        )
+    return cell
+
+
 def grid_neighbours(beams: BeamGrid) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """(i, j), i < j, each pair once: points of neighbouring beams on the grid, the
     8-neighbourhood, and along each of its directions the beam after a missed one (module
     doc). A beam that holds several points (noise at close range moves a point into the
     next bin) stands for its first; the others get no pair here."""
-    rows, cols, cell = beams.rows, beams.cols, np.asarray(beams.cell, dtype=np.int64)
-    n = len(cell)
-    width = cols + 4  # two beams of padding on every side: no bounds checks
-    at = (cell // cols + 2) * width + cell % cols + 2
-    grid = np.full((rows + 4) * width, -1, dtype=np.int64)
-    if n > 1 and np.all(at[1:] > at[:-1]):  # beam order, one point per beam (a ping)
-        first = np.arange(n)
-    else:
-        first = np.unique(at, return_index=True)[1]
-    grid[at[first]] = first
-    at = at[first]
     from evade3d.perception import _kernels  # numba: imported on first use only
 
-    steps = np.array([1, width - 1, width, width + 1])  # right, and the three below
-    i, j = _kernels.grid_pairs(at, first, grid, steps)
-    return np.minimum(i, j), np.maximum(i, j)
+    return _kernels.beam_pairs(_checked_cells(beams), beams.rows, beams.cols)
 
 
 def _components(
