@@ -79,6 +79,7 @@ from evade3d.control.limits import SpeedWindow
 from evade3d.control.search import (
     DirectionGrid,
     direction_grid,
+    grid_velocities,
     speeds,
     yaw_offsets,
 )
@@ -247,12 +248,6 @@ def _directions(turn_limit: float, grid: int) -> DirectionGrid:
     return direction_grid(offsets, offsets, turn_limit)
 
 
-@lru_cache(maxsize=8)
-def _kept(turn_limit: float, grid: int) -> np.ndarray:
-    """The rows ``_directions``' mask keeps, as indices (faster to take than a mask)."""
-    return np.flatnonzero(_directions(turn_limit, grid).keep)
-
-
 @lru_cache(maxsize=16)
 def _offsets(turn_limit: float, grid: int, num_speeds: int) -> tuple[FloatArray, FloatArray]:
     """(yaw, pitch) offsets of the candidates at ``num_speeds`` speeds, the goal
@@ -344,15 +339,12 @@ class CostSearch:
         directions = _directions(s.turn_limit, s.config.grid)
         speed_values = speeds(window, s.config.grid)
         rot = rot_yaw_pitch(s.psi, s.theta)
-        kept = _kept(s.turn_limit, s.config.grid)
-        dirs = (directions.local @ rot.T)[kept]  # as grid_candidates (rows of its mask)
         goal_cmd, _ = goal_command(
             s.position, s.velocity, s.goal, window.high, self._goal_turn_limit(s)
         )
-        vel = np.empty((1 + len(speed_values) * len(dirs), 3))
+        vel = np.empty((1 + len(speed_values) * len(directions.rows), 3))
         vel[0] = goal_cmd
-        grid = vel[1:].reshape(len(speed_values), len(dirs), 3)  # a view: written in place
-        np.multiply(speed_values[:, None, None], dirs, out=grid)
+        grid_velocities(rot, speed_values, directions, out=vel[1:])  # grid_candidates' rows
         body = rot.T @ goal_cmd
         yaw, pitch = (a.copy() for a in _offsets(s.turn_limit, s.config.grid, len(speed_values)))
         yaw[0] = np.arctan2(body[1], body[0])

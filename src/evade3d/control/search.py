@@ -65,13 +65,15 @@ class DirectionGrid:
     """The (θ0, ψ0) pairs of a search in loop order, before the heading is applied.
 
     local : (k, 3) R(θ0)·R(ψ0)·(1, 0, 0) of every pair; keep : (k,) bool, the pairs within
-    the turn limit (Eq. 6); yaw_offset, pitch_offset : the kept pairs' offsets.
+    the turn limit (Eq. 6), and ``rows`` their indices; yaw_offset, pitch_offset : the
+    kept pairs' offsets.
     """
 
     local: FloatArray
     keep: np.ndarray
     yaw_offset: FloatArray
     pitch_offset: FloatArray
+    rows: np.ndarray  # np.flatnonzero(keep): faster to take than the mask
 
 
 def direction_grid(pitches: FloatArray, yaws: FloatArray, turn_limit: float) -> DirectionGrid:
@@ -86,7 +88,7 @@ def direction_grid(pitches: FloatArray, yaws: FloatArray, turn_limit: float) -> 
     # Eq. (6) bounds the combined yaw+pitch turn: drop pitched candidates beyond α·dt.
     turn = np.arccos(np.clip(np.cos(pitch_offset) * np.cos(yaw_offset), -1.0, 1.0))
     keep = turn <= turn_limit + TOLERANCE
-    return DirectionGrid(local, keep, yaw_offset[keep], pitch_offset[keep])
+    return DirectionGrid(local, keep, yaw_offset[keep], pitch_offset[keep], np.flatnonzero(keep))
 
 
 def grid_candidates(
@@ -94,13 +96,24 @@ def grid_candidates(
 ) -> CandidateSet:
     """R(ψ, θ)·R(θ0)·R(ψ0)·(v0, 0, 0) for every speed and kept pair of ``grid``, in loop
     order (speed outermost)."""
-    dirs = (grid.local @ rot_yaw_pitch(psi, theta).T)[grid.keep]
+    velocities = grid_velocities(rot_yaw_pitch(psi, theta), speed_values, grid)
     return CandidateSet(
-        velocities=(speed_values[:, None, None] * dirs).reshape(-1, 3),
-        speed=np.repeat(speed_values, len(dirs)),
+        velocities=velocities,
+        speed=np.repeat(speed_values, len(grid.rows)),
         yaw_offset=np.tile(grid.yaw_offset, len(speed_values)),
         pitch_offset=np.tile(grid.pitch_offset, len(speed_values)),
     )
+
+
+def grid_velocities(
+    rot: FloatArray, speed_values: FloatArray, grid: DirectionGrid, out: FloatArray | None = None
+) -> FloatArray:
+    """(speeds × kept pairs, 3): each speed times each kept direction of ``grid`` turned by
+    ``rot`` = R(ψ, θ), speed outermost; written into ``out`` (C-contiguous) if given."""
+    dirs = (grid.local @ rot.T)[grid.rows]
+    out = np.empty((len(speed_values) * len(dirs), 3)) if out is None else out
+    np.multiply(speed_values[:, None, None], dirs, out=out.reshape(len(speed_values), -1, 3))
+    return out
 
 
 def build_candidates(
