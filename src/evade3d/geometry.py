@@ -8,6 +8,8 @@ h = (cψ·cθ, sψ·cθ, −sθ).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -55,10 +57,19 @@ def angle_between(v1: ArrayLike, v2: ArrayLike) -> float:
     """
     a = np.asarray(v1, dtype=float)
     b = np.asarray(v2, dtype=float)
-    na, nb = np.linalg.norm(a), np.linalg.norm(b)
-    if na == 0.0 or nb == 0.0:
+    if vector_norm(a) == 0.0 or vector_norm(b) == 0.0:
         return 0.0
-    return float(np.arctan2(np.linalg.norm(np.cross(a, b)), np.dot(a, b)))
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    cross = np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])  # np.cross's
+    return float(np.arctan2(vector_norm(cross), np.dot(a, b)))
+
+
+def vector_norm(x: ArrayLike) -> float:
+    """``np.linalg.norm`` of a vector (as float64): the same root of the same dot product,
+    without its checks."""
+    x = np.asarray(x, dtype=float)
+    return math.sqrt(x.dot(x))
 
 
 def segment_point_distance(a: ArrayLike, b: ArrayLike, points: ArrayLike) -> FloatArray:

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from evade3d.control.goal import _angle, goal_command, vector_norm
-from evade3d.geometry import angle_between
+from evade3d.control.goal import goal_command
+from evade3d.geometry import angle_between, vector_norm
 
 Q = np.zeros(3)
 
@@ -40,12 +40,15 @@ def test_zero_velocity_heads_to_goal():
     assert branch == "goal"
 
 
-def test_its_angle_and_vector_norm_are_numpys_bit_for_bit():
+def test_angle_and_vector_norm_are_numpys_bit_for_bit():
+    # angle_between writes np.cross out and takes norms without np.linalg.norm's checks
     rng = np.random.default_rng(0)
     for i in range(20_000):
         a = rng.normal(size=3) * 10.0 ** rng.uniform(-3, 3)
         b = rng.normal(size=3) * 10.0 ** rng.uniform(-3, 3)
         if i % 3 == 0:  # nearly parallel: the cross product's rounding matters
             b = a * rng.uniform(0.5, 2.0) + rng.normal(size=3) * 1e-9
-        assert _angle(a, b) == angle_between(a, b)
+        numpy_angle = float(np.arctan2(np.linalg.norm(np.cross(a, b)), np.dot(a, b)))
+        assert angle_between(a, b) == numpy_angle
         assert vector_norm(a) == float(np.linalg.norm(a))
+    assert angle_between(np.zeros(3), a) == 0.0

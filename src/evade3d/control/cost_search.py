@@ -74,7 +74,7 @@ from functools import lru_cache
 import numpy as np
 
 from evade3d.control.compiled import CompiledChecker
-from evade3d.control.goal import goal_command, vector_norm
+from evade3d.control.goal import goal_command
 from evade3d.control.limits import SpeedWindow
 from evade3d.control.search import (
     DirectionGrid,
@@ -84,7 +84,7 @@ from evade3d.control.search import (
     yaw_offsets,
 )
 from evade3d.control.situation import Decision, Situation
-from evade3d.geometry import FloatArray, rot_yaw_pitch
+from evade3d.geometry import FloatArray, rot_yaw_pitch, vector_norm
 
 # the per-candidate terms in the order ``CostSearch._terms`` returns them
 _TERMS = tuple("progress turn speed_change pace colregs reversal depth side _side".split())

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 import numpy as np
 
-from evade3d.geometry import FloatArray
+from evade3d.geometry import FloatArray, angle_between, vector_norm
 
 
 def goal_command(
@@ -29,7 +28,7 @@ def goal_command(
     if dist == 0.0:
         direction = velocity / speed if speed > 0.0 else np.array([1.0, 0.0, 0.0])
         return desired_speed * direction, "goal"
-    if speed == 0.0 or _angle(velocity, g_q) < turn_limit:  # Eq. (19)
+    if speed == 0.0 or angle_between(velocity, g_q) < turn_limit:  # Eq. (19)
         return desired_speed * g_q / dist, "goal"  # Eq. (20)
     h = velocity / speed
     tangential = desired_speed * np.cos(turn_limit) * h  # Eq. (24)
@@ -42,19 +41,3 @@ def goal_command(
         if norm == 0.0:
             normal, norm = np.array([0.0, 1.0, 0.0]), 1.0
     return tangential + desired_speed * np.sin(turn_limit) * normal / norm, "max-turn"  # (22)
-
-
-def vector_norm(x: FloatArray) -> float:
-    """``np.linalg.norm`` of a vector (as float64): the same root of the same dot product,
-    without its checks."""
-    x = np.asarray(x, dtype=float)
-    return math.sqrt(x.dot(x))
-
-
-def _angle(a: FloatArray, b: FloatArray) -> float:
-    """``geometry.angle_between`` of two non-zero float vectors, the same arithmetic
-    (np.cross's products and differences written out)."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    cross = np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-    return float(np.arctan2(vector_norm(cross), np.dot(a, b)))
