@@ -14,7 +14,9 @@ those of the dense clouds' k-NN graph (``segmentation._dense_clusters``), whose 
 field-of-view test of ``tracked.FieldOfView``.
 
 Tracking: ``nearest`` is a brute-force k-nearest-neighbour query, ``grid_nearest`` the
-same on a uniform grid (also the dense clusters' k-NN, with cKDTree's upper bound);
+same on a uniform grid (also the dense clusters' k-NN, with cKDTree's upper bound),
+``nearest_one`` either for k = 1 as ``tracking.nearest`` picks; ``association_costs``
+the association's cost matrices (``tracking.Tracker._costs``);
 ``planar_normals`` the neighbourhood scatters of ``tracking.local_normals`` and their
 eigen-decompositions (``eigh3``, Jacobi rotations), ``local_normals`` both at once;
 ``row_norms`` and ``unit_rows`` are ``registration``'s norms and unit directions.
@@ -26,7 +28,8 @@ moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
 ``registration._ransac_plane``, ``ransac_plane`` draws them too (``four_point_samples``,
 ``repeated_rows``), ``moving_faces`` is the search of ``registration._planes``;
 ``ball_system`` the residuals and normal equations of ``registration._moving_ball``,
-``ball_gauss_newton`` its Gauss–Newton loop.
+``ball_gauss_newton`` its Gauss–Newton loop; ``distinct_xy`` is
+``registration._distinct_xy`` (``pairwise_sum`` numpy's order of ``np.sum``).
 
 Velocity filter: ``velocity_update`` is ``kalman.VelocityKF.update``'s arithmetic,
 ``std_along`` its ``std_along``.
@@ -731,6 +734,83 @@ def nearest(ref, query, k):
 
 
 @_jit
+def nearest_one(ref, query, grid_pairs):
+    """``tracking.nearest`` with k = 1: (n,) distances and indices of the row of ``ref``
+    nearest to each of ``query``, by brute force (``nearest``) up to ``grid_pairs``
+    query × reference pairs, else on the grid (``grid_nearest``)."""
+    if ref.shape[0] * query.shape[0] > grid_pairs:
+        d, j = grid_nearest(ref, query, 1, np.inf)
+    else:
+        d, j = nearest(ref, query, 1)
+    return d[:, 0], j[:, 0]
+
+
+@_jit
+def _smaller(a, b):
+    """Python's ``min(a, b)`` of two floats: b only if b < a."""
+    return b if b < a else a
+
+
+@_jit
+def _surface_offsets(normals, q, moved, near, touch):
+    """|n_j·(q − moved_j)| of each touching row of ``q`` and its nearest j = ``near``,
+    the three products summed in order (as ``np.sum(axis=1)`` sums them)."""
+    off = np.empty(np.count_nonzero(touch))
+    k = 0
+    for r in range(q.shape[0]):
+        if touch[r]:
+            j = near[r]
+            a0 = normals[j, 0] * (q[r, 0] - moved[j, 0])
+            a1 = normals[j, 1] * (q[r, 1] - moved[j, 1])
+            a2 = normals[j, 2] * (q[r, 2] - moved[j, 2])
+            off[k] = abs(a0 + a1 + a2)
+            k += 1
+    return off
+
+
+@_jit
+def association_costs(every, ends, moved, track_ends, normals, reach, sigma, overlap, limits):
+    """``tracking.Tracker._costs``' loop over tracks and clusters: (cost, gate, same),
+    each (clusters, tracks). Cluster r's points are ``every[ends[r − 1]:ends[r]]``, track
+    c's newest ones, moved on to now, ``moved[track_ends[c − 1]:track_ends[c]]`` with
+    their ``normals``; ``overlap`` = (in_now (tracks' points,) bool, now_ok (tracks,),
+    in_then (tracks, clusters' points) bool, then_ok (tracks,)); ``limits`` =
+    (OBLIQUE_MAX, MIN_OVERLAP, GATE_SIGMAS, GRID_PAIRS)."""
+    in_now, now_ok, in_then, then_ok = overlap
+    oblique_max, min_overlap, gate_sigmas, grid_pairs = limits
+    m, n = ends.shape[0], track_ends.shape[0]
+    cost, same = np.full((m, n), np.inf), np.full((m, n), np.inf)
+    gate = np.zeros((m, n))
+    for c in range(n):
+        t0, t1 = track_ends[c - 1] if c else 0, track_ends[c]
+        mv, seen_now = moved[t0:t1], in_now[t0:t1]
+        ahead_all, near_all = nearest_one(mv, every, grid_pairs)  # cluster -> track
+        now_enough = now_ok[c] and np.count_nonzero(seen_now) >= min_overlap
+        for r in range(m):
+            r0, r1 = ends[r - 1] if r else 0, ends[r]
+            q, ahead = every[r0:r1], ahead_all[r0:r1]
+            s = np.median(ahead)
+            contact = np.inf
+            if reach[r] <= oblique_max:  # a resolved cluster
+                back = nearest_one(q, mv, grid_pairs)[0]  # track -> cluster
+                s = _smaller(s, np.median(back))
+                if now_enough:
+                    s = _smaller(s, np.median(back[seen_now]))
+                then = in_then[c, r0:r1]
+                if then_ok[c] and np.count_nonzero(then) >= min_overlap:
+                    s = _smaller(s, np.median(ahead[then]))
+                touch = ahead <= oblique_max  # where the two patches meet
+                if np.count_nonzero(touch) >= min_overlap:
+                    off = np.median(_surface_offsets(normals[t0:t1], q, mv, near_all[r0:r1], touch))
+                    if off <= reach[r]:  # on the track's surface
+                        contact = off
+            same[r, c] = s
+            cost[r, c] = _smaller(s, contact)
+            gate[r, c] = reach[r] + gate_sigmas * sigma[c]
+    return cost, gate, same
+
+
+@_jit
 def key_groups(key, most):
     """Group of each of (n,) int64 ``key`` by hashing, groups in order of first
     appearance: (count, ids (n,), first row of each group); count ``most`` + 1 as soon
@@ -914,6 +994,82 @@ def grid_nearest(ref, query, k, upper):
 
 
 @_jit
+def pairwise_sum(a):
+    """``np.sum`` of a 1-D float64 array in numpy's order: halves (the first a multiple
+    of 8) summed apart down to blocks of at most 128, each in eight running sums (numpy's
+    ``pairwise_sum``), from 0. Without recursion (numba's cache cannot load it): the
+    halves on a stack, their sums on another."""
+    lo, size = np.zeros(64, dtype=np.int64), np.zeros(64, dtype=np.int64)
+    state = np.zeros(64, dtype=np.int64)  # 0: go left, 1: go right, 2: add the two
+    sums = np.empty(64)
+    size[0] = a.shape[0]
+    top, done = 0, 0
+    while top >= 0:
+        n = size[top]
+        if n <= 128:
+            sums[done] = _block_sum(a, lo[top], n)
+            done += 1
+            top -= 1
+            continue
+        half = n // 2 - (n // 2) % 8
+        if state[top] == 2:
+            sums[done - 2] += sums[done - 1]
+            done -= 1
+            top -= 1
+            continue
+        state[top] += 1
+        first = lo[top] if state[top] == 1 else lo[top] + half
+        top += 1
+        lo[top], size[top], state[top] = first, half if state[top - 1] == 1 else n - half, 0
+    return sums[0]
+
+
+@_jit
+def _block_sum(a, lo, n):
+    """numpy's ``pairwise_sum`` of n <= 128 values from ``lo``."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r = a[lo : lo + 8].copy()
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += a[lo + i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for k in range(lo + i, lo + n):
+        res += a[k]
+    return res
+
+
+@_jit
+def distinct_xy(p, tau, cell, enough):
+    """``registration._distinct_xy`` by brute force: per ping from the newest, Σ 1 / (the
+    points of its ping within ``cell`` horizontally, itself too: cKDTree's
+    ``query_ball_point`` test, squared distances against cell²), summed as numpy sums;
+    stopping once ``enough``."""
+    times = np.unique(tau)
+    c2 = cell * cell
+    count = 0.0
+    for t in times[::-1]:
+        rows = np.flatnonzero(tau == t)
+        share = np.empty(rows.shape[0])
+        for a in range(rows.shape[0]):
+            x, y = p[rows[a], 0], p[rows[a], 1]
+            near = 0
+            for b in range(rows.shape[0]):
+                dx, dy = p[rows[b], 0] - x, p[rows[b], 1] - y
+                near += dx * dx + dy * dy <= c2
+            share[a] = 1.0 / near
+        count += pairwise_sum(share)
+        if count >= enough:
+            break
+    return count
+
+
+@_jit
 def _within_plane(p, tau, n, u, d, bound):
     """(m,) bool: |n·p − u·τ − d| ≤ ``bound`` (``registration._MovingPlane.distance``)."""
     near = np.empty(p.shape[0], dtype=np.bool_)
@@ -1036,6 +1192,12 @@ def _warm_up() -> None:
     nearest(p, p, 2)
     grid_nearest(p, p, 2, np.inf)
     key_groups(np.arange(4), 2)
+    pairwise_sum(np.ones(300))
+    distinct_xy(p, tau, 0.5, 3.0)
+    bools = np.ones(4, dtype=np.bool_)
+    overlap = (bools, bools[:2], np.ones((2, 4), dtype=np.bool_), bools[:2])
+    ends = np.array([2, 4], dtype=np.int64)
+    association_costs(p, ends, p, ends, p, np.ones(2), np.ones(2), overlap, (5.0, 1, 3.0, 2))
     coarsest_cells(p, 0.5, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     local_normals(p, p, np.ones(4), 2, np.zeros((4, 3)), 0.1, 0.05)

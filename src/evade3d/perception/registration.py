@@ -758,11 +758,21 @@ def _plane_step(moved, target, normals, tree, max_distance, noise):
     return step, info, _scale(np.abs(e), noise), idx, w
 
 
-def _distinct_xy(p: FloatArray, tau: FloatArray, cell: float, enough: float) -> float:
+def _distinct_xy(
+    p: FloatArray, tau: FloatArray, cell: float, enough: float, compiled: bool = True
+) -> float:
     """Effective number of constraints a vertical cylinder gets: its residual ignores z, so
     points of one ping within ``cell`` m of each other horizontally (a column of beams at
     one azimuth) count as one: Σ 1 / (points of its ping within ``cell`` of each point).
-    Counted ping by ping from the newest, stopping once ``enough``."""
+    Counted ping by ping from the newest, stopping once ``enough``. ``compiled``: by
+    brute force in numba (``_kernels.distinct_xy``: cKDTree's test and numpy's sum, the
+    same count but at the cell's rounding; measured: 220 against 5 us per call at 10 to
+    230 points in 6 pings), else with a k-d tree per ping."""
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        pc, tc = np.ascontiguousarray(p), np.ascontiguousarray(tau)
+        return _kernels.distinct_xy(pc, tc, float(cell), float(enough))
     count = 0.0
     for t in np.unique(tau)[::-1]:
         xy = p[tau == t, :2]

@@ -271,6 +271,71 @@ class TrackerConfig:
     noise: float = 0.05  # m, sensor noise: floor of every residual scale
 
 
+def _loop_costs(
+    seen: list[FloatArray],
+    moved: list[FloatArray],
+    normals: list[FloatArray],
+    reach: FloatArray,
+    sigma: FloatArray,
+    in_now: list[np.ndarray | None],
+    in_then: list[np.ndarray | None],
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``Tracker._costs``' loop in Python: the clusters' points ``seen``, the tracks'
+    newest points ``moved`` on to now with their ``normals``, the clusters' joining
+    distances ``reach``, the tracks' prediction std ``sigma`` [m] and ``_overlaps``."""
+    m, n = len(seen), len(moved)
+    cost = np.full((m, n), np.inf)
+    same = np.full((m, n), np.inf)
+    gate = np.zeros((m, n))
+    every = np.concatenate(seen)
+    ends = np.cumsum([len(q) for q in seen])
+    for c in range(n):
+        ahead_all, near_all = nearest(moved[c], every)  # cluster -> track
+        now_enough = in_now[c] is not None and in_now[c].sum() >= MIN_OVERLAP
+        for r, q in enumerate(seen):
+            rows = slice(ends[r] - len(q), ends[r])
+            ahead, near = ahead_all[rows], near_all[rows]
+            same[r, c] = median(ahead)
+            contact = np.inf
+            if reach[r] <= OBLIQUE_MAX:  # a resolved cluster: containment is identity
+                back, _ = nearest(q, moved[c])  # track -> cluster
+                same[r, c] = min(same[r, c], median(back))
+                if now_enough:
+                    same[r, c] = min(same[r, c], median(back[in_now[c]]))
+                if in_then[c] is not None and in_then[c][rows].sum() >= MIN_OVERLAP:
+                    same[r, c] = min(same[r, c], median(ahead[in_then[c][rows]]))
+                touch = ahead <= OBLIQUE_MAX  # where the two patches meet
+                if touch.sum() >= MIN_OVERLAP:
+                    j = near[touch]
+                    off = median(np.abs(np.sum(normals[c][j] * (q[touch] - moved[c][j]), axis=1)))
+                    if off <= reach[r]:  # on the track's surface
+                        contact = off
+            cost[r, c] = min(same[r, c], contact)
+            gate[r, c] = reach[r] + GATE_SIGMAS * sigma[c]
+    return cost, gate, same
+
+
+def _overlap_masks(
+    in_now: list[np.ndarray | None],
+    in_then: list[np.ndarray | None],
+    moved: list[FloatArray],
+    every: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``_overlaps``' masks as ``_kernels.association_costs`` takes them: (in_now over all
+    tracks' points, which tracks have one, in_then (tracks, ``every``), which have one);
+    a missing mask all False."""
+    now_ok = np.array([x is not None for x in in_now])
+    then_ok = np.array([x is not None for x in in_then])
+    now = [
+        x if x is not None else np.zeros(len(p), dtype=bool)
+        for x, p in zip(in_now, moved, strict=True)
+    ]
+    then = np.zeros((len(in_then), every), dtype=bool)
+    for c in np.flatnonzero(then_ok):
+        then[c] = in_then[c]
+    return np.concatenate(now), now_ok, then, then_ok
+
+
 class _Ping(NamedTuple):
     """One ping as the tracker uses it: ``ranges`` (n,) m from the sensor to each point."""
 
@@ -364,56 +429,45 @@ class Tracker:
         return track_of_point
 
     def _costs(
-        self, ping: _Ping, clusters: list[np.ndarray]
+        self, ping: _Ping, clusters: list[np.ndarray], compiled: bool = True
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(cost, gate, same), each (clusters, tracks): ``same`` the costs of re-seeing
         (the medians, also over the part both pings could see), ``cost`` the smaller of
         that and the contact cost of an adjacent patch of the track's surface (module
         docstring). A track adjacent to a cluster it is not matched to is no duplicate:
-        its points are not seen again, so dropping it would forget them."""
+        its points are not seen again, so dropping it would forget them. ``compiled``:
+        the loop over tracks and clusters in one numba call
+        (``_kernels.association_costs``: the same arithmetic), else in Python."""
         time, sensor, pose, points, ranges = ping
         m, n = len(clusters), len(self.tracks)
-        cost = np.full((m, n), np.inf)
-        same = np.full((m, n), np.inf)
-        gate = np.zeros((m, n))
         if not m or not n:
-            return cost, gate, same
+            return np.full((m, n), np.inf), np.zeros((m, n)), np.full((m, n), np.inf)
         reach = cluster_distance(
             np.array([median(ranges[idx]) for idx in clusters]), self.config.ray_spacing
         )
         seen = [points[thin(idx)] for idx in clusters]
         every = np.concatenate(seen)  # every cluster's points: one query per track
-        ends = np.cumsum([len(q) for q in seen])
         moved = [tr.now(tr.clouds[-1], time) for tr in self.tracks]
         age = np.array([time - tr.clouds[-1].time for tr in self.tracks])
         sigma = np.sqrt(np.linalg.eigvalsh(np.array([tr.kf.P for tr in self.tracks]))[:, -1]) * age
         # only a resolved cluster compares the part both pings could see
         in_now, in_then = self._overlaps(ping, moved, every, any(reach <= OBLIQUE_MAX))
-        for c, tr in enumerate(self.tracks):
-            normals = tr.clouds[-1].surface_normals()
-            ahead_all, near_all = nearest(moved[c], every)  # cluster -> track
-            now_enough = in_now[c] is not None and in_now[c].sum() >= MIN_OVERLAP
-            for r, q in enumerate(seen):
-                rows = slice(ends[r] - len(q), ends[r])
-                ahead, near = ahead_all[rows], near_all[rows]
-                same[r, c] = median(ahead)
-                contact = np.inf
-                if reach[r] <= OBLIQUE_MAX:  # a resolved cluster: containment is identity
-                    back, _ = nearest(q, moved[c])  # track -> cluster
-                    same[r, c] = min(same[r, c], median(back))
-                    if now_enough:
-                        same[r, c] = min(same[r, c], median(back[in_now[c]]))
-                    if in_then[c] is not None and in_then[c][rows].sum() >= MIN_OVERLAP:
-                        same[r, c] = min(same[r, c], median(ahead[in_then[c][rows]]))
-                    touch = ahead <= OBLIQUE_MAX  # where the two patches meet
-                    if touch.sum() >= MIN_OVERLAP:
-                        j = near[touch]
-                        off = median(np.abs(np.sum(normals[j] * (q[touch] - moved[c][j]), axis=1)))
-                        if off <= reach[r]:  # on the track's surface
-                            contact = off
-                cost[r, c] = min(same[r, c], contact)
-                gate[r, c] = reach[r] + GATE_SIGMAS * sigma[c]
-        return cost, gate, same
+        normals = [tr.clouds[-1].surface_normals() for tr in self.tracks]
+        if compiled:
+            from evade3d.perception import _kernels  # numba: imported on first use only
+
+            return _kernels.association_costs(
+                every,
+                np.cumsum([len(q) for q in seen]),
+                np.concatenate(moved),
+                np.cumsum([len(x) for x in moved]),
+                np.concatenate(normals),
+                reach,
+                sigma,
+                _overlap_masks(in_now, in_then, moved, len(every)),
+                (OBLIQUE_MAX, MIN_OVERLAP, GATE_SIGMAS, GRID_PAIRS),
+            )
+        return _loop_costs(seen, moved, normals, reach, sigma, in_now, in_then)
 
     def _overlaps(
         self, ping: _Ping, moved: list[FloatArray], every: FloatArray, wanted: bool = True
