@@ -1,5 +1,6 @@
 """The fused numba steps of the tracked perception give what the steps they replace give,
-bit for bit: the association's cost matrices, the cylinder's count of distinct points."""
+bit for bit: the association's cost matrices, the cylinder's count of distinct points, the
+planes' draws from a fixed stream, the filter's prediction."""
 
 from __future__ import annotations
 
@@ -82,3 +83,72 @@ def test_pairwise_sum_is_numpys_order():
     for n in [*range(0, 300), 500, 1025]:
         a = 1.0 / rng.integers(1, 7, n)  # sums whose rounding depends on the order
         assert _kernels.pairwise_sum(a) == np.sum(a)
+
+
+def test_a_stream_of_words_draws_what_the_generator_draws():
+    from evade3d.perception import _kernels, registration
+
+    rng = np.random.default_rng(5)
+    for trial in range(300):  # a search's consecutive draws; few points: many redraws
+        sizes = rng.integers(4, 12, 3) if trial % 3 == 0 else rng.integers(4, 2000, 3)
+        generator = registration._seeded()
+        stream = (registration._stream(1 << 16), np.zeros(1, dtype=np.int64))
+        for m in sizes.tolist():
+            want = _kernels.four_point_samples(m, generator, 64)
+            np.testing.assert_array_equal(_kernels.four_point_samples(m, stream, 64), want)
+        assert stream[1][0] > 0
+    short = (registration._stream(100), np.zeros(1, dtype=np.int64))
+    _kernels.four_point_samples(300, short, 64)
+    assert short[1][0] == -1  # ran out: said so
+
+
+def test_moving_faces_from_the_stream_equal_the_generators(monkeypatch):
+    from evade3d.perception import _kernels, registration
+
+    rng = np.random.default_rng(9)
+    v = np.array([1.5, -0.5, 0.0])
+    tau = np.repeat(np.arange(-4.0, 1.0), 40)  # two faces of a moving box, as above
+    s, z = rng.uniform(0.0, 10.0, len(tau)), rng.uniform(-5.0, 5.0, len(tau))
+    face = rng.random(len(tau)) < 0.5
+    p = np.where(face[:, None], np.c_[s, np.zeros_like(s), z], np.c_[np.zeros_like(s), s, z])
+    p = p + v * tau[:, None] + rng.normal(0.0, 0.03, p.shape)
+    p -= p.mean(axis=0)
+    args = (0.05, 6.0, registration.FACE_PINGS, *registration._plane_limits())
+    want = _kernels.moving_faces(p, tau, registration._seeded(), 0.2, 3, 64, args)
+    assert want[0] >= 2
+    got = registration._compiled_faces(p, tau, 0.05, 6.0, 0.2)
+    monkeypatch.setattr(registration, "STREAM_WORDS", 64)  # runs out: more words
+    again = registration._compiled_faces(p, tau, 0.05, 6.0, 0.2)
+    for planes, scale, which in (got, again):
+        assert len(planes) == want[0] and scale == want[5]
+        np.testing.assert_array_equal(which, want[4])
+        for i, pl in enumerate(planes):
+            np.testing.assert_array_equal(pl.n, want[1][i])
+            assert (pl.u, pl.d, pl.scale, pl.var_u, pl.pings) == (*want[2][i], want[3][i])
+    dist, which = registration._nearest_face(got[0], p, tau, compiled=False)
+    np.testing.assert_array_equal(which, want[4])
+    assert registration._scale(dist, 0.05, compiled=False) == want[5]
+
+
+def test_predict_adds_the_process_noise_as_the_matrix_sum_did():
+    from evade3d.perception.kalman import VelocityKF
+
+    rng = np.random.default_rng(4)
+    diagonal = np.eye(3, dtype=bool)
+    for _ in range(3000):
+        kf = VelocityKF(prior_std=rng.uniform(0.1, 5.0), accel_std=rng.uniform(0.01, 1.0))
+        a = rng.normal(size=(3, 3))
+        kf.P = a @ a.T * rng.uniform(0.0, 5.0)
+        kf.P[0, 1] = kf.P[1, 0] = -0.0 if rng.random() < 0.2 else kf.P[0, 1]
+        dt = float(rng.choice([0.0, 0.1, 1.0, rng.uniform(0.0, 20.0)]))
+        want = kf.P + kf.accel_var * dt * dt * diagonal  # the formula before
+        np.minimum(want, kf.prior_var, out=want, where=diagonal)
+        kf.predict(dt)
+        np.testing.assert_array_equal(kf.P, want)
+        np.testing.assert_array_equal(np.signbit(kf.P), np.signbit(want))
+
+
+def test_matched_clusters_are_joined_in_point_order():
+    clusters = [np.array([0, 3, 7]), np.array([1, 2, 9]), np.array([4])]
+    assert tracking._joined(clusters, [1]) is clusters[1]
+    np.testing.assert_array_equal(tracking._joined(clusters, [2, 0]), [0, 3, 4, 7])

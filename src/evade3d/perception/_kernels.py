@@ -26,7 +26,8 @@ moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
 ``registration._moving_plane`` (with ``residual_scale``); ``median`` is
 ``registration.median``; ``ransac_inliers`` scores the four-point hypotheses of
 ``registration._ransac_plane``, ``ransac_plane`` draws them too (``four_point_samples``,
-``repeated_rows``), ``moving_faces`` is the search of ``registration._planes``;
+``repeated_rows``; from a numpy Generator or, ``stream_integers``, from an array of its
+words), ``moving_faces`` is the search of ``registration._planes``;
 ``ball_system`` the residuals and normal equations of ``registration._moving_ball``,
 ``ball_gauss_newton`` its Gauss–Newton loop; ``distinct_xy`` is
 ``registration._distinct_xy`` (``pairwise_sum`` numpy's order of ``np.sum``).
@@ -41,6 +42,8 @@ import math
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import overload
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False)
 CELLS_PER_POINT = 0.5  # grid_nearest's grid: cells per reference point
@@ -534,14 +537,69 @@ def repeated_rows(picks):
     return np.flatnonzero(again)
 
 
+def _integers(source, m, rows):
+    """(rows, 4) ``integers(0, m)`` from a numpy Generator or a ``stream`` (words, at)."""
+
+
+@overload(_integers)
+def _integers_of(source, m, rows):
+    if isinstance(source, types.NumPyRandomGeneratorType):
+        return lambda source, m, rows: source.integers(0, m, (rows, 4))
+    return lambda source, m, rows: stream_integers(source[0], source[1], m, 4 * rows).reshape(
+        (rows, 4)
+    )
+
+
+def _exhausted(source):
+    """Whether a ``stream``'s words ran out (a Generator's never do)."""
+
+
+@overload(_exhausted)
+def _exhausted_of(source):
+    if isinstance(source, types.NumPyRandomGeneratorType):
+        return lambda source: False
+    return lambda source: source[1][0] < 0
+
+
+@_jit
+def stream_integers(words, at, m, count):
+    """``Generator.integers(0, m, count)`` (int64, 0 < m < 2**32) of the Generator whose
+    next 32-bit outputs are ``words[at[0]:]``: numpy's bounded Lemire rejection on them
+    (``buffered_bounded_lemire_uint32``); at[0] moved past the words used, −1 (and the
+    values 0) if they ran out."""
+    out = np.zeros(count, dtype=np.int64)
+    if m == 1:
+        return out  # numpy draws nothing for a range of one value
+    excl = np.uint64(m)
+    low = np.uint64(0xFFFFFFFF)
+    threshold = (low - np.uint64(m - 1)) % excl
+    k, end = at[0], words.shape[0]
+    for i in range(count):
+        if k >= end:
+            at[0] = -1
+            return out
+        prod = np.uint64(words[k]) * excl
+        k += 1
+        while (prod & low) < threshold:  # implies < m: numpy's first test
+            if k >= end:
+                at[0] = -1
+                return out
+            prod = np.uint64(words[k]) * excl
+            k += 1
+        out[i] = np.int64(prod >> np.uint64(32))
+    at[0] = k
+    return out
+
+
 @_jit
 def four_point_samples(m, rng, samples):
     """``registration._four_point_samples``: the same draws from the numpy Generator
-    ``rng`` (numba's ``integers`` is numpy's stream)."""
-    picks = rng.integers(0, m, (samples, 4))
+    ``rng`` (numba's ``integers`` is numpy's stream) or from a ``stream`` (words, at) of
+    its words (``stream_integers``); stops at once if the stream runs out."""
+    picks = _integers(rng, m, samples)
     again = repeated_rows(picks)
-    while again.shape[0]:
-        redraw = rng.integers(0, m, (again.shape[0], 4))
+    while again.shape[0] and not _exhausted(rng):
+        redraw = _integers(rng, m, again.shape[0])
         for r in range(again.shape[0]):
             picks[again[r]] = redraw[r]
         again = repeated_rows(picks)
@@ -699,13 +757,16 @@ def planar_normals(cloud, neighbours, rows, normals, planar_ratio, linear_ratio)
 
 
 @_jit
-def local_normals(cloud, points, radius, k, normals, planar_ratio, linear_ratio):
-    """``tracking.local_normals``' steps by brute force: the ``k`` nearest points of
-    ``cloud`` to each of ``points`` (``nearest``), and where all are within ``radius``
-    (n,) ``planar_normals`` into ``normals``."""
+def local_normals(cloud, points, sensor, radius, k, planar_ratio, linear_ratio):
+    """``tracking.local_normals``' steps by brute force: the view directions from
+    ``sensor`` (``unit_rows``), the ``k`` nearest points of ``cloud`` to each of
+    ``points`` (``nearest``), and where all are within ``radius`` (n,)
+    ``planar_normals`` in their place; (n, 3)."""
+    normals = unit_rows(points - sensor)
     d, j = nearest(cloud, points, k)
     rows = np.flatnonzero(d[:, k - 1] <= radius)
     planar_normals(cloud, j[rows], rows, normals, planar_ratio, linear_ratio)
+    return normals
 
 
 @_jit
@@ -1101,9 +1162,11 @@ def nearest_face(p, tau, normal, offset, count):
 @_jit
 def moving_faces(p, tau, rng, bound, faces, samples, plane_args):
     """``registration._planes``' search: up to ``faces`` moving planes one after the
-    other, each from RANSAC (``ransac_plane``) on the points left, fitted (``moving_plane``
-    with ``plane_args``) and refitted on the points within ``bound`` of it; (count, and
-    per face n (faces, 3), u, d, scale, var_u, pings)."""
+    other, each from RANSAC (``ransac_plane``, drawn from ``rng``: a Generator or a
+    ``stream``) on the points left, fitted (``moving_plane`` with ``plane_args``) and
+    refitted on the points within ``bound`` of it; (count, and per face n (faces, 3),
+    u, d, scale, var_u, pings; then each point's nearest face (``nearest_face``) and
+    the ``residual_scale`` of their distances). Count −1 if the stream ran out."""
     noise, speed, min_pings, limits, iterations, tolerance, huber_k, mad_to_sigma = plane_args
     min_points = limits[0]
     normal, offset = np.zeros((faces, 3)), np.zeros((faces, 4))  # offset: u, d, scale, var_u
@@ -1113,6 +1176,9 @@ def moving_faces(p, tau, rng, bound, faces, samples, plane_args):
     while k < faces and left.shape[0] >= min_points:
         p_left, tau_left = p[left], tau[left]
         idx = ransac_plane(p_left, tau_left, rng, samples, bound)
+        if _exhausted(rng):
+            k = -1
+            break
         if idx.shape[0] < min_points:
             break
         fit = moving_plane(p_left[idx], tau_left[idx], *plane_args)
@@ -1130,7 +1196,9 @@ def moving_faces(p, tau, rng, bound, faces, samples, plane_args):
         pings[k] = fit[6]
         k += 1
         left = left[~near]
-    return k, normal, offset, pings
+    dist, which = nearest_face(p, tau, normal, offset, max(k, 0))
+    scale = residual_scale(dist, noise, mad_to_sigma, limits[4])
+    return k, normal, offset, pings, which, scale
 
 
 @_jit
@@ -1200,13 +1268,15 @@ def _warm_up() -> None:
     association_costs(p, ends, p, ends, p, np.ones(2), np.ones(2), overlap, (5.0, 1, 3.0, 2))
     coarsest_cells(p, 0.5, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
-    local_normals(p, p, np.ones(4), 2, np.zeros((4, 3)), 0.1, 0.05)
+    local_normals(p, p, np.ones(3), np.ones(4), 2, 0.1, 0.05)
     velocity_update(np.zeros(3), np.eye(3), np.ones(3), H, np.ones(1), 9.0, 10.8, True, 1e-4, 0.5)
     std_along(p, np.eye(3))
     ransac_inliers(p, tau, np.array([[0, 1, 2, 3]], dtype=np.int64), 0.1)
     ransac_plane(p, tau, np.random.default_rng(0), 2, 0.1)
     plane_args = (0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
     moving_faces(p, tau, np.random.default_rng(0), 0.2, 3, 2, plane_args)
+    words, at = np.arange(64, dtype=np.uint32), np.zeros(1, dtype=np.int64)
+    moving_faces(p, tau, (words, at), 0.2, 3, 2, plane_args)
     nearest_face(p, tau, np.eye(3), np.zeros((3, 2)), 2)
 
 

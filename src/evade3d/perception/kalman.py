@@ -44,7 +44,6 @@ GATE_CHI2 = {1: 10.83, 2: 13.82, 3: 16.27}  # χ²(r) at 99.9 %: larger innovati
 RESTART_AFTER = 3  # consecutive outliers: the filter, not the fits, is wrong; back to the prior
 NORMAL_ANGLE_STD = 0.01  # rad, error of a fitted normal (measured: a static wall's, 0.01)
 NEAR_PRIOR = 0.5  # P / prior variance at least this along a direction: never observed
-_DIAGONAL = np.eye(3, dtype=bool)
 
 
 class VelocityKF:
@@ -63,8 +62,14 @@ class VelocityKF:
         self._streak = 0
 
     def predict(self, dt: float) -> None:
-        self.P = self.P + self.accel_var * dt * dt * _DIAGONAL
-        np.minimum(self.P, self.prior_var, out=self.P, where=_DIAGONAL)
+        """P + σ_a²·Δt²·I, each variance at most the prior's: the sum of P and that
+        diagonal matrix (its zeros added too), its diagonal then clipped entry by entry
+        (three scalars: a tenth of the time of ``np.minimum(..., where=)``)."""
+        grow = self.accel_var * dt * dt
+        P = self.P + 0.0
+        for i in range(3):
+            P[i, i] = min(P[i, i] + grow, self.prior_var)
+        self.P = P
 
     def std_along(self, directions: FloatArray) -> FloatArray:
         """(n,) velocity standard deviation [m/s] along (n, 3) unit directions; compiled:

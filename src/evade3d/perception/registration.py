@@ -66,13 +66,15 @@ BLAS: equal to rounding (measured: per-point velocities within 1.3e-13 m/s, traj
 of the 12 bundled scenarios bit-identical, paired sweeps of 210 episodes with either
 sonar identical; with the whole moving plane compiled, the scenarios' recorded obstacle
 velocities within 4e-17 m/s and their vehicle trajectories bit-identical). RANSAC draws
-from the same numpy Generator (numba's ``integers`` is numpy's stream); its null vectors
+what the same numpy Generator draws (numba's ``integers`` is numpy's stream; the search
+of ``_planes`` takes its words from a fixed array, ``_stream``); its null vectors
 come from 4 × 4 minors, not an SVD: the same inlier sets but at the bound's rounding.
 ``compiled=False`` runs the literal numpy steps (the tests compare both).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from dataclasses import dataclass
@@ -101,6 +103,7 @@ POINTS_PER_PARAMETER = 2  # a fit needs at least this many residuals per paramet
 PARAMETERS = {"plane": 4, "cylinder": 5, "sphere": 7}  # (n, u, d); (c, v, R) in 2-D; in 3-D
 P90_TO_SIGMA = 1.645  # 90th percentile of |e| over σ, Gaussian
 MAX_CONDITION = 1e10  # of a Hessian: above it, singular
+STREAM_WORDS = 1 << 16  # 32-bit draws of the fixed stream handed to a compiled fit
 
 
 @dataclass(frozen=True, eq=False)
@@ -513,21 +516,40 @@ def _moving_faces(
 
 
 def _compiled_faces(
-    p: FloatArray, tau: FloatArray, noise: float, speed: float, bound: float, rng
-) -> list[_MovingPlane]:
-    """``_moving_faces`` in numba (``_kernels.moving_faces``)."""
+    p: FloatArray, tau: FloatArray, noise: float, speed: float, bound: float
+) -> tuple[list[_MovingPlane], float, np.ndarray]:
+    """``_moving_faces`` in numba (``_kernels.moving_faces``), drawing from the words of
+    ``_seeded()``'s stream (``_stream``: no Generator to hand to numba, ~25 us a call),
+    more of them if those ran out; the planes, the residual scale of each point's
+    distance to its nearest one (``_nearest_face``, ``_scale``) and that plane's index."""
     from evade3d.perception import _kernels  # numba: imported on first use only
 
-    count, normal, offset, pings = _kernels.moving_faces(
-        np.ascontiguousarray(p),
-        np.ascontiguousarray(tau),
-        rng,
-        bound,
-        MAX_PLANES,
-        RANSAC_SAMPLES,
-        (noise, speed, FACE_PINGS, *_plane_limits()),
-    )
-    return [_MovingPlane(normal[i], *offset[i].tolist(), int(pings[i])) for i in range(count)]
+    words = STREAM_WORDS
+    while True:
+        count, normal, offset, pings, which, scale = _kernels.moving_faces(
+            np.ascontiguousarray(p),
+            np.ascontiguousarray(tau),
+            (_stream(words), np.zeros(1, dtype=np.int64)),
+            bound,
+            MAX_PLANES,
+            RANSAC_SAMPLES,
+            (noise, speed, FACE_PINGS, *_plane_limits()),
+        )
+        if count >= 0:
+            break
+        words *= 4
+    planes = [_MovingPlane(normal[i], *offset[i].tolist(), int(pings[i])) for i in range(count)]
+    return planes, scale, which
+
+
+@functools.lru_cache(maxsize=4)
+def _stream(words: int) -> np.ndarray:
+    """The first ``words`` 32-bit outputs of ``np.random.default_rng(0)``, in the order its
+    ``integers`` takes them (each 64-bit output's low half, then its high half), read-only."""
+    raw = np.random.PCG64(0).random_raw((words + 1) // 2)
+    out = np.column_stack([raw & 0xFFFFFFFF, raw >> 32]).astype(np.uint32).ravel()[:words]
+    out.setflags(write=False)
+    return out
 
 
 def _nearest_face(
@@ -570,21 +592,21 @@ def _planes(
     compiled: bool = True,
 ) -> VelocityFit | None:
     """Up to ``MAX_PLANES`` moving planes (module docstring), their constraints stacked.
-    ``compiled``: the search for them in one numba call (``_kernels.moving_faces``: the
-    steps of ``_moving_faces``, compiled), else those steps."""
+    ``compiled``: the search for them and each point's nearest in one numba call
+    (``_kernels.moving_faces``: the steps of ``_moving_faces`` and ``_nearest_face``,
+    compiled), else those steps."""
     bound = FIT_SIGMAS * noise + FIT_SLACK
-    rng = _seeded()  # fixed: the same clouds give the same fit
-    planes = (
-        _compiled_faces(p, tau, noise, speed, bound, rng)
-        if compiled
-        else _moving_faces(p, tau, noise, speed, bound, rng)
-    )
+    if compiled:  # drawn from the start of a fixed stream: the same clouds, the same fit
+        planes, scale, which = _compiled_faces(p, tau, noise, speed, bound)
+    else:
+        planes = _moving_faces(p, tau, noise, speed, bound, _seeded())
     if len(planes) < 2 or max(pl.pings for pl in planes) < MIN_CLOUDS:
         return None  # one plane is ``_plane``'s, already tried; one face spans MIN_CLOUDS
     if len(p) < POINTS_PER_PARAMETER * PARAMETERS["plane"] * len(planes):
         return None
-    dist, which = _nearest_face(planes, p, tau, compiled)
-    scale = _scale(dist, noise)
+    if not compiled:
+        dist, which = _nearest_face(planes, p, tau, compiled=False)
+        scale = _scale(dist, noise)
     faces = _distinct_faces(planes)
     if len(faces) < 2:
         return None  # one face in the end: ``_plane``'s, already tried

@@ -144,15 +144,16 @@ def local_normals(
     rotations, equal to rounding; a normal's sign may differ), else numpy's; up to
     ``BRUTE_FORCE_PAIRS`` point pairs with the neighbours in the same call
     (``_kernels.local_normals``)."""
-    view = unit_rows(points - sensor)
     k = NORMAL_NEIGHBOURS
-    if len(cluster) < k or not len(points):
-        return view
-    if compiled and len(cluster) * len(points) <= BRUTE_FORCE_PAIRS:
+    brute = len(cluster) * len(points) <= BRUTE_FORCE_PAIRS
+    if compiled and brute and len(cluster) >= k and len(points):
         from evade3d.perception import _kernels  # numba: imported on first use only
 
         ref, query = np.ascontiguousarray(cluster), np.ascontiguousarray(points)
-        _kernels.local_normals(ref, query, radius, k, view, PLANAR_RATIO, LINEAR_RATIO)
+        origin = np.asarray(sensor, dtype=np.float64)
+        return _kernels.local_normals(ref, query, origin, radius, k, PLANAR_RATIO, LINEAR_RATIO)
+    view = unit_rows(points - sensor)
+    if len(cluster) < k or not len(points):
         return view
     d, j = nearest(cluster, points, k)
     full = d[:, -1] <= radius
@@ -269,6 +270,14 @@ class TrackerConfig:
     registration: str  # "surface", "point-to-plane" or "point-to-point"
     lag_steps: int = 2  # k_d of the point-to-point estimator
     noise: float = 0.05  # m, sensor noise: floor of every residual scale
+
+
+def _joined(clusters: list[np.ndarray], rows: list[int]) -> np.ndarray:
+    """The sorted indices of the points of the clusters ``rows`` (each cluster's sorted
+    already: one is itself)."""
+    if len(rows) == 1:
+        return clusters[rows[0]]
+    return np.sort(np.concatenate([clusters[r] for r in rows]))
 
 
 def _loop_costs(
@@ -404,7 +413,7 @@ class Tracker:
         }
         track_of_point = np.full(len(points), -1, dtype=np.int64)
         for c, rs in members.items():
-            idx = np.sort(np.concatenate([clusters[r] for r in rs]))
+            idx = _joined(clusters, rs)
             cloud = self._cloud(ping, idx)
             self._update(self.tracks[c], cloud, ping.ranges[thin(idx)])
             track_of_point[idx] = self.tracks[c].id
@@ -505,9 +514,10 @@ class Tracker:
         deg off a face's normal 1-2 m apart, most neighbourhoods incomplete)."""
         time, sensor, pose, points, ranges = ping
         kept = thin(idx)
+        own = points[kept]
         radius = np.maximum(cluster_distance(ranges[kept], self.config.ray_spacing), OBLIQUE_MAX)
-        normals = local_normals(points[kept], points[idx], sensor, radius)
-        return Cloud(time, points[kept], sensor, normals=normals, pose=pose, radius=radius)
+        normals = local_normals(own, own if kept is idx else points[idx], sensor, radius)
+        return Cloud(time, own, sensor, normals=normals, pose=pose, radius=radius)
 
     def _update(self, tr: Track, cloud: Cloud, ranges: FloatArray) -> None:
         cfg = self.config
