@@ -1,6 +1,7 @@
 """The fused numba steps of the tracked perception give what the steps they replace give,
 bit for bit: the association's cost matrices, the cylinder's count of distinct points, the
-planes' draws from a fixed stream, the filter's prediction."""
+planes' draws from a fixed stream, the filter's prediction, the normals shared with earlier
+clouds, a fit's window."""
 
 from __future__ import annotations
 
@@ -152,3 +153,36 @@ def test_matched_clusters_are_joined_in_point_order():
     clusters = [np.array([0, 3, 7]), np.array([1, 2, 9]), np.array([4])]
     assert tracking._joined(clusters, [1]) is clusters[1]
     np.testing.assert_array_equal(tracking._joined(clusters, [2, 0]), [0, 3, 4, 7])
+
+
+@pytest.mark.parametrize("sonar_config", [DENSE, SonarConfig()])
+def test_shared_normals_compiled_equal_numpy(monkeypatch, sonar_config):
+    import copy
+
+    share = tracking.Tracker._share_normals
+    seen = {"shared": 0}
+
+    def both(self, newest, history, fit, compiled=True):
+        twins = copy.deepcopy(history)
+        share(self, newest, twins, fit, compiled=False)
+        share(self, newest, history, fit, compiled=True)
+        for cloud, twin in zip(history, twins, strict=True):
+            np.testing.assert_array_equal(cloud.normals, twin.normals)
+        seen["shared"] += fit.model != "plane"  # the nearest-point path
+
+    monkeypatch.setattr(tracking.Tracker, "_share_normals", both)
+    _fly(sonar_config, pings=12)
+    assert seen["shared"] >= 1
+
+
+def test_window_compiled_equals_numpy():
+    from evade3d.perception.registration import _window
+
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        sizes = rng.integers(1, 260, int(rng.integers(1, 7))).tolist()
+        pts = rng.normal(0.0, 50.0, (sum(sizes), 3)) + rng.normal(0.0, 300.0, 3)
+        times = np.cumsum(rng.uniform(0.05, 2.0, len(sizes))).tolist()
+        got, want = _window(pts, times, sizes), _window(pts, times, sizes, compiled=False)
+        np.testing.assert_array_equal(got[0], want[0])  # p
+        np.testing.assert_array_equal(got[1], want[1])  # τ

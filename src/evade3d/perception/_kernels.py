@@ -16,7 +16,8 @@ field-of-view test of ``tracked.FieldOfView``.
 Tracking: ``nearest`` is a brute-force k-nearest-neighbour query, ``grid_nearest`` the
 same on a uniform grid (also the dense clusters' k-NN, with cKDTree's upper bound),
 ``nearest_one`` either for k = 1 as ``tracking.nearest`` picks; ``association_costs``
-the association's cost matrices (``tracking.Tracker._costs``);
+the association's cost matrices (``tracking.Tracker._costs``), ``shared_normals`` the
+normals a fit gives earlier clouds (``tracking.Tracker._share_normals``);
 ``planar_normals`` the neighbourhood scatters of ``tracking.local_normals`` and their
 eigen-decompositions (``eigh3``, Jacobi rotations), ``local_normals`` both at once;
 ``row_norms`` and ``unit_rows`` are ``registration``'s norms and unit directions.
@@ -30,7 +31,8 @@ moving plane, ``plane_irls`` the loop, ``moving_plane`` all of
 words), ``moving_faces`` is the search of ``registration._planes``;
 ``ball_system`` the residuals and normal equations of ``registration._moving_ball``,
 ``ball_gauss_newton`` its Gauss–Newton loop; ``distinct_xy`` is
-``registration._distinct_xy`` (``pairwise_sum`` numpy's order of ``np.sum``).
+``registration._distinct_xy`` (``pairwise_sum`` numpy's order of ``np.sum``);
+``centred_window`` is ``registration._window``.
 
 Velocity filter: ``velocity_update`` is ``kalman.VelocityKF.update``'s arithmetic,
 ``std_along`` its ``std_along``.
@@ -807,6 +809,21 @@ def nearest_one(ref, query, grid_pairs):
 
 
 @_jit
+def shared_normals(newest, points, ages, velocity, radius, normals, fitted, grid_pairs):
+    """``tracking.Tracker._share_normals``' step: each earlier point of ``points`` moved
+    on by ``velocity`` × its age; where its nearest newest point (``nearest_one``) is
+    within its ``radius``, that point's ``fitted`` normal into ``normals``, in place."""
+    moved = np.empty_like(points)
+    for r in range(points.shape[0]):
+        for a in range(3):
+            moved[r, a] = points[r, a] + velocity[a] * ages[r]
+    d, j = nearest_one(newest, moved, grid_pairs)
+    for r in range(points.shape[0]):
+        if d[r] <= radius[r]:
+            normals[r] = fitted[j[r]]
+
+
+@_jit
 def _smaller(a, b):
     """Python's ``min(a, b)`` of two floats: b only if b < a."""
     return b if b < a else a
@@ -1055,6 +1072,31 @@ def grid_nearest(ref, query, k, upper):
 
 
 @_jit
+def centred_window(pts, times, sizes):
+    """``registration._window``: the points ``pts`` (n, 3) less their mean (each column
+    summed from 0 in row order, as numpy sums along axis 0, over n) and each point's
+    time ``times[c] − times[−1]``, ``sizes[c]`` points per cloud c; (p, τ)."""
+    n = pts.shape[0]
+    tau = np.empty(n)
+    k = 0
+    for c in range(sizes.shape[0]):
+        t = times[c] - times[-1]
+        for _ in range(sizes[c]):
+            tau[k] = t
+            k += 1
+    s0 = s1 = s2 = 0.0
+    for r in range(n):
+        s0 += pts[r, 0]
+        s1 += pts[r, 1]
+        s2 += pts[r, 2]
+    c0, c1, c2 = s0 / n, s1 / n, s2 / n
+    p = np.empty((n, 3))
+    for r in range(n):
+        p[r, 0], p[r, 1], p[r, 2] = pts[r, 0] - c0, pts[r, 1] - c1, pts[r, 2] - c2
+    return p, tau
+
+
+@_jit
 def pairwise_sum(a):
     """``np.sum`` of a 1-D float64 array in numpy's order: halves (the first a multiple
     of 8) summed apart down to blocks of at most 128, each in eight running sums (numpy's
@@ -1261,11 +1303,13 @@ def _warm_up() -> None:
     grid_nearest(p, p, 2, np.inf)
     key_groups(np.arange(4), 2)
     pairwise_sum(np.ones(300))
+    centred_window(p, np.array([0.0, 1.0]), np.array([2, 2]))
     distinct_xy(p, tau, 0.5, 3.0)
     bools = np.ones(4, dtype=np.bool_)
     overlap = (bools, bools[:2], np.ones((2, 4), dtype=np.bool_), bools[:2])
     ends = np.array([2, 4], dtype=np.int64)
     association_costs(p, ends, p, ends, p, np.ones(2), np.ones(2), overlap, (5.0, 1, 3.0, 2))
+    shared_normals(p, p, np.ones(4), np.ones(3), np.ones(4), p.copy(), p, 2)
     coarsest_cells(p, 0.5, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     local_normals(p, p, np.ones(3), np.ones(4), 2, 0.1, 0.05)

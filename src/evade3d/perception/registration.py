@@ -182,18 +182,17 @@ def fit_surface(
     noise: float,
     max_speed: float = 0.0,
     first: str | None = None,
+    compiled: bool = True,
 ) -> VelocityFit | None:
     """Moving plane(s), vertical cylinder or sphere fitted to the clouds (module doc);
     ``max_speed`` [m/s] bounds the speed along a plane (its normal's error times it).
     ``first``: the model tried before the others (a track's last accepted one: an
-    obstacle keeps its shape, and one fit instead of up to four is most of the time)."""
+    obstacle keeps its shape, and one fit instead of up to four is most of the time).
+    ``compiled``: the window (``_window``) in one numba call, else in numpy."""
     if len(clouds) < MIN_CLOUDS:
         return None
-    pts = np.concatenate(clouds)
-    tau = np.repeat(np.subtract(times, times[-1]), [len(c) for c in clouds])
-    centre = pts.sum(axis=0) / len(pts)  # pts.mean(axis=0), without its overhead
-    p = pts - centre
-    newest = p[len(pts) - len(clouds[-1]) :]
+    p, tau = _window(np.concatenate(clouds), times, [len(c) for c in clouds], compiled)
+    newest = p[len(p) - len(clouds[-1]) :]
     bound = FIT_SIGMAS * noise + FIT_SLACK
     for name in sorted(_FITS, key=lambda m: m != first):  # stable: the rest in order
         need = POINTS_PER_PARAMETER * PARAMETERS.get(name, 8)
@@ -209,6 +208,23 @@ def fit_surface(
         if res is not None and res.scale <= bound:
             return res
     return None
+
+
+def _window(
+    pts: FloatArray, times: list[float], sizes: list[int], compiled: bool = True
+) -> tuple[FloatArray, FloatArray]:
+    """A track's window of clouds ``pts`` (each of ``sizes`` points, seen at ``times``
+    [s]): (p, τ), the points about their centroid and each one's time relative to the
+    newest cloud's. ``compiled``: in one numba call (``_kernels.centred_window``: the
+    mean's column sums in numpy's row order), else in numpy."""
+    if compiled:
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        t, n = np.array(times, dtype=np.float64), np.array(sizes, dtype=np.int64)
+        return _kernels.centred_window(np.ascontiguousarray(pts), t, n)
+    tau = np.repeat(np.subtract(times, times[-1]), sizes)
+    centre = pts.sum(axis=0) / len(pts)  # pts.mean(axis=0), without its overhead
+    return pts - centre, tau
 
 
 def point_to_plane(

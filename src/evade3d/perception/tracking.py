@@ -542,7 +542,9 @@ class Tracker:
         inflation = len(history) + 1 if primitive else 1
         tr.kf.update(fit.velocity, fit.directions, fit.variances * inflation)
 
-    def _share_normals(self, newest: Cloud, history: list[Cloud], fit: VelocityFit) -> None:
+    def _share_normals(
+        self, newest: Cloud, history: list[Cloud], fit: VelocityFit, compiled: bool = True
+    ) -> None:
         """The earlier clouds a moving primitive explained take its surface normals: a
         plane's at every point, another's at each point's nearest in the newest cloud (the
         earlier point moved on by the fitted velocity) within the joining distance of
@@ -550,7 +552,8 @@ class Tracker:
         tunnel's inner walls seen at grazing incidence (beams 5-10 m apart along them) had
         no local normal at half the points of the two clouds before their first fit, so
         the view direction, with σ 2.9 m/s along it from the tangents' prior, and
-        remembered radii to r + 59 m."""
+        remembered radii to r + 59 m. ``compiled``: the points moved on, their nearest
+        and the normals taken in one numba call (``_kernels.shared_normals``)."""
         if fit.model == "plane":
             for cloud in history:
                 cloud.normals = np.repeat(fit.normals[:1], len(cloud.points), axis=0)
@@ -558,10 +561,20 @@ class Tracker:
         sizes = [len(cloud.points) for cloud in history]
         points = np.concatenate([cloud.points for cloud in history])
         ages = np.repeat([newest.time - cloud.time for cloud in history], sizes)
-        d, j = nearest(newest.points, points + fit.velocity * ages[:, None])  # moved on
-        near = d <= np.concatenate([cloud.radius for cloud in history])  # all from _cloud
+        radius = np.concatenate([cloud.radius for cloud in history])  # all from _cloud
         normals = np.concatenate([cloud.surface_normals() for cloud in history])
-        normals[near] = fit.normals[j[near]]
+        if compiled:
+            from evade3d.perception import _kernels  # numba: imported on first use only
+
+            fitted = np.ascontiguousarray(fit.normals)
+            v = np.asarray(fit.velocity, dtype=np.float64)
+            _kernels.shared_normals(
+                newest.points, points, ages, v, radius, normals, fitted, GRID_PAIRS
+            )
+        else:
+            d, j = nearest(newest.points, points + fit.velocity * ages[:, None])  # moved on
+            near = d <= radius
+            normals[near] = fit.normals[j[near]]
         for cloud, own in zip(history, pieces(normals, sizes), strict=True):
             cloud.normals = own
 
