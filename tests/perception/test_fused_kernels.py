@@ -186,3 +186,25 @@ def test_window_compiled_equals_numpy():
         got, want = _window(pts, times, sizes), _window(pts, times, sizes, compiled=False)
         np.testing.assert_array_equal(got[0], want[0])  # p
         np.testing.assert_array_equal(got[1], want[1])  # τ
+
+
+def test_remembered_clouds_move_on_and_radii_as_numpy_computes_them():
+    from evade3d.perception import _kernels
+    from evade3d.perception.segmentation import CLUSTER_FACTOR, CLUSTER_FLOOR, cluster_distance
+
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        counts = rng.integers(1, 80, int(rng.integers(1, 9)))
+        points = rng.normal(0.0, 100.0, (counts.sum(), 3))
+        vel, age = rng.normal(0.0, 3.0, (len(counts), 3)), rng.uniform(0.0, 10.0, len(counts))
+        world, ages = _kernels.moved_clouds(points, vel, age, counts)
+        want_age = np.repeat(age, counts)  # the numpy steps before
+        np.testing.assert_array_equal(
+            world, points + np.repeat(vel, counts, axis=0) * want_age[:, None]
+        )
+        np.testing.assert_array_equal(ages, want_age)
+        ranges, kept = rng.uniform(0.0, 300.0, 400), np.sort(rng.choice(400, 50, replace=False))
+        spacing = float(rng.choice([0.314, 0.0068, 0.05]))
+        want = np.maximum(cluster_distance(ranges[kept], spacing), 5.0)
+        got = _kernels.joining_radius(ranges, kept, CLUSTER_FACTOR * spacing, CLUSTER_FLOOR, 5.0)
+        np.testing.assert_array_equal(got, want)

@@ -17,7 +17,8 @@ Tracking: ``nearest`` is a brute-force k-nearest-neighbour query, ``grid_nearest
 same on a uniform grid (also the dense clusters' k-NN, with cKDTree's upper bound),
 ``nearest_one`` either for k = 1 as ``tracking.nearest`` picks; ``association_costs``
 the association's cost matrices (``tracking.Tracker._costs``), ``shared_normals`` the
-normals a fit gives earlier clouds (``tracking.Tracker._share_normals``);
+normals a fit gives earlier clouds (``tracking.Tracker._share_normals``), ``moved_clouds``
+the remembered clouds moved on (``tracked``), ``joining_radius`` a cloud's neighbourhoods;
 ``planar_normals`` the neighbourhood scatters of ``tracking.local_normals`` and their
 eigen-decompositions (``eigh3``, Jacobi rotations), ``local_normals`` both at once;
 ``row_norms`` and ``unit_rows`` are ``registration``'s norms and unit directions.
@@ -824,6 +825,33 @@ def shared_normals(newest, points, ages, velocity, radius, normals, fitted, grid
 
 
 @_jit
+def moved_clouds(points, velocity, age, counts):
+    """``tracked.TrackedPerception._memory``'s clouds moved on: cloud c's ``counts[c]``
+    rows of ``points`` plus ``velocity[c]`` × ``age[c]`` (``tracking.Track.now``); and
+    each point's age."""
+    moved, ages = np.empty_like(points), np.empty(points.shape[0])
+    r = 0
+    for c in range(counts.shape[0]):
+        for _ in range(counts[c]):
+            for a in range(3):
+                moved[r, a] = points[r, a] + velocity[c, a] * age[c]
+            ages[r] = age[c]
+            r += 1
+    return moved, ages
+
+
+@_jit
+def joining_radius(ranges, kept, factor, floor, least):
+    """``tracking.Tracker._cloud``'s neighbourhood radius of the points ``kept``: their
+    clustering distance max(``factor``·ρ, ``floor``) (``segmentation.cluster_distance``),
+    at least ``least``."""
+    out = np.empty(kept.shape[0])
+    for i in range(kept.shape[0]):
+        out[i] = max(max(factor * ranges[kept[i]], floor), least)
+    return out
+
+
+@_jit
 def _smaller(a, b):
     """Python's ``min(a, b)`` of two floats: b only if b < a."""
     return b if b < a else a
@@ -1310,6 +1338,8 @@ def _warm_up() -> None:
     ends = np.array([2, 4], dtype=np.int64)
     association_costs(p, ends, p, ends, p, np.ones(2), np.ones(2), overlap, (5.0, 1, 3.0, 2))
     shared_normals(p, p, np.ones(4), np.ones(3), np.ones(4), p.copy(), p, 2)
+    moved_clouds(p, np.ones((2, 3)), np.ones(2), np.array([1, 3]))
+    joining_radius(np.ones(4), np.arange(4), 0.5, 1.0, 5.0)
     coarsest_cells(p, 0.5, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     local_normals(p, p, np.ones(3), np.ones(4), 2, 0.1, 0.05)

@@ -194,7 +194,7 @@ def fit_surface(
     p, tau = _window(np.concatenate(clouds), times, [len(c) for c in clouds], compiled)
     newest = p[len(p) - len(clouds[-1]) :]
     bound = FIT_SIGMAS * noise + FIT_SLACK
-    for name in sorted(_FITS, key=lambda m: m != first):  # stable: the rest in order
+    for name in _TRIAL_ORDER.get(first, _TRIAL_ORDER[None]):
         need = POINTS_PER_PARAMETER * PARAMETERS.get(name, 8)
         if len(p) < need or (name == "cylinder" and _distinct_xy(p, tau, bound, need) < need):
             continue  # too few points: a wrong shape would fit within the noise
@@ -915,3 +915,6 @@ def _observable_cov(cov: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 
 _FITS = {"cylinder": _cylinder, "sphere": _sphere, "plane": _plane, "planes": _planes}
+_TRIAL_ORDER = {  # fit_surface's models: ``first`` before the others, those in order
+    first: sorted(_FITS, key=lambda m, first=first: m != first) for first in (None, *_FITS)
+}

@@ -147,12 +147,10 @@ class TrackedPerception:
         vel = np.zeros((n, 3))
         sigma = np.zeros(n)
         updates = np.zeros(n, dtype=np.int64)
-        for tid in np.unique(ids):
-            tr = tracks[int(tid)]
-            sel = ids == tid
-            vel[sel] = tr.velocity
-            sigma[sel] = tr.kf.std_along(_normals_at(tr.clouds[-1], points[sel]))
-            updates[sel] = tr.updates
+        for tr, idx in self.tracker.seen:  # every point is of one of them
+            vel[idx] = tr.velocity
+            sigma[idx] = tr.kf.std_along(_normals_at(tr.clouds[-1], points[idx]))
+            updates[idx] = tr.updates
         mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta, ids)
         all_pts = np.concatenate([points, mem_pts])
         all_vel = np.concatenate([vel, mem_vel])
@@ -265,19 +263,26 @@ class TrackedPerception:
         none = np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0)
         if not past:
             return none
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
         clouds = [c for _, cs in past for c in cs]
-        age = np.repeat([time - c.time for c in clouds], [len(c.points) for c in clouds])
-        sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
-        vel = np.repeat([tr.velocity for tr, _ in past], sizes, axis=0)
-        world = np.concatenate([c.points for c in clouds]) + vel * age[:, None]  # Track.now
+        counts = np.array([len(c.points) for c in clouds])
+        vel = np.array([tr.velocity for tr, cs in past for _ in cs]).reshape(-1, 3)  # per cloud
+        world, age = _kernels.moved_clouds(  # Track.now of each
+            np.concatenate([c.points for c in clouds]),
+            vel,
+            np.array([time - c.time for c in clouds]),
+            counts,
+        )
         out = ~self.in_field_of_view(position, psi, theta, world)  # one test per ping
         if not out.any():
             return none
+        sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
         normals = pieces(np.concatenate([c.surface_normals() for c in clouds]), sizes)
         s_n = np.concatenate(
             [tr.kf.std_along(n) for (tr, _), n in zip(past, normals, strict=True)]
         )[out]
-        p, v, a = world[out], vel[out], age[out]
+        p, v, a = world[out], np.repeat(vel, counts, axis=0)[out], age[out]
         reach = np.minimum(WIDEN_SIGMAS * s_n, self.config.max_obstacle_speed) * a
         keep = _first_per_voxel(p, MEMORY_VOXEL)
         return p[keep], v[keep], s_n[keep], reach[keep]

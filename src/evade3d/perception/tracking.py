@@ -92,7 +92,12 @@ from evade3d.perception.registration import (
     row_norms,
     unit_rows,
 )
-from evade3d.perception.segmentation import OBLIQUE_MAX, cluster_distance
+from evade3d.perception.segmentation import (
+    CLUSTER_FACTOR,
+    CLUSTER_FLOOR,
+    OBLIQUE_MAX,
+    cluster_distance,
+)
 
 MODEL_PINGS = 6  # clouds of a track an estimate uses (the newest and five before)
 MAX_TRACK_POINTS = 256  # points of one ping a track stores, at most (module docstring)
@@ -333,6 +338,9 @@ def _overlap_masks(
     """``_overlaps``' masks as ``_kernels.association_costs`` takes them: (in_now over all
     tracks' points, which tracks have one, in_then (tracks, ``every``), which have one);
     a missing mask all False."""
+    if all(x is None for x in in_now + in_then):  # nothing compared (not wanted)
+        nothing, then = np.zeros(len(in_now), dtype=bool), np.zeros((len(in_now), every), bool)
+        return np.zeros(sum(len(p) for p in moved), dtype=bool), nothing, then, nothing
     now_ok = np.array([x is not None for x in in_now])
     then_ok = np.array([x is not None for x in in_then])
     now = [
@@ -364,10 +372,12 @@ class Tracker:
         self.config = config
         self.field_of_view = field_of_view
         self.tracks: list[Track] = []
+        self.seen: list[tuple[Track, np.ndarray]] = []  # the last ping's tracks, their points
         self._next_id = 0
 
     def reset(self) -> None:
         self.tracks = []
+        self.seen = []
         self._next_id = 0
 
     def step(
@@ -379,7 +389,8 @@ class Tracker:
         k: int,
         pose: tuple[float, float] | None = None,
     ) -> np.ndarray:
-        """Update the tracks with one ping's clusters; returns (n,) each point's track id.
+        """Update the tracks with one ping's clusters; returns (n,) each point's track id
+        (``seen``: each of those tracks and the indices of its points, sorted).
         ``pose``: the sensor's (yaw, pitch) [rad] at this ping, for ``field_of_view``."""
         cfg = self.config
         # unseen for longer than memory_time: dead before association (measured: a box's
@@ -412,11 +423,13 @@ class Tracker:
             if c not in members and any(same[r, c] <= gate[r, c] for r in matched)
         }
         track_of_point = np.full(len(points), -1, dtype=np.int64)
+        self.seen = []
         for c, rs in members.items():
             idx = _joined(clusters, rs)
             cloud = self._cloud(ping, idx)
             self._update(self.tracks[c], cloud, ping.ranges[thin(idx)])
             track_of_point[idx] = self.tracks[c].id
+            self.seen.append((self.tracks[c], idx))
         survivors = [
             tr
             for c, tr in enumerate(self.tracks)
@@ -434,6 +447,7 @@ class Tracker:
                 self._next_id += 1
                 survivors.append(tr)
                 track_of_point[idx] = tr.id
+                self.seen.append((tr, idx))
         self.tracks = survivors
         return track_of_point
 
@@ -511,11 +525,15 @@ class Tracker:
         neighbours as far apart as segmentation joins points of one surface: the
         clustering distance at each point's range, or ``OBLIQUE_MAX`` on an oblique one;
         measured with the clustering distance alone, 1 m with the dense sonar: beams 50
-        deg off a face's normal 1-2 m apart, most neighbourhoods incomplete)."""
+        deg off a face's normal 1-2 m apart, most neighbourhoods incomplete); that radius
+        in one numba call (``_kernels.joining_radius``: ``cluster_distance``'s arithmetic)."""
         time, sensor, pose, points, ranges = ping
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
         kept = thin(idx)
         own = points[kept]
-        radius = np.maximum(cluster_distance(ranges[kept], self.config.ray_spacing), OBLIQUE_MAX)
+        factor = CLUSTER_FACTOR * self.config.ray_spacing  # as cluster_distance multiplies
+        radius = _kernels.joining_radius(ranges, kept, factor, CLUSTER_FLOOR, OBLIQUE_MAX)
         normals = local_normals(own, own if kept is idx else points[idx], sensor, radius)
         return Cloud(time, own, sensor, normals=normals, pose=pose, radius=radius)
 
