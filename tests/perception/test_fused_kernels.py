@@ -208,3 +208,21 @@ def test_remembered_clouds_move_on_and_radii_as_numpy_computes_them():
         want = np.maximum(cluster_distance(ranges[kept], spacing), 5.0)
         got = _kernels.joining_radius(ranges, kept, CLUSTER_FACTOR * spacing, CLUSTER_FLOOR, 5.0)
         np.testing.assert_array_equal(got, want)
+
+
+def test_cluster_reach_is_the_joining_distance_at_the_median_range():
+    from evade3d.perception import _kernels
+    from evade3d.perception.registration import median
+    from evade3d.perception.segmentation import CLUSTER_FACTOR, CLUSTER_FLOOR, cluster_distance
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        ranges = rng.uniform(0.5, 300.0, 500)
+        order = rng.permutation(500)[: int(rng.integers(1, 500))]
+        cuts = np.sort(rng.choice(np.arange(1, len(order)), min(5, len(order) - 1), replace=False))
+        clusters = np.split(order, cuts)  # odd and even sizes
+        spacing = float(rng.choice([0.314, 0.0068]))
+        want = cluster_distance(np.array([median(ranges[c]) for c in clusters]), spacing)
+        sizes = np.array([len(c) for c in clusters])
+        got = _kernels.cluster_reach(ranges, order, sizes, CLUSTER_FACTOR * spacing, CLUSTER_FLOOR)
+        np.testing.assert_array_equal(got, want)

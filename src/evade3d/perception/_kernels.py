@@ -18,7 +18,8 @@ same on a uniform grid (also the dense clusters' k-NN, with cKDTree's upper boun
 ``nearest_one`` either for k = 1 as ``tracking.nearest`` picks; ``association_costs``
 the association's cost matrices (``tracking.Tracker._costs``), ``shared_normals`` the
 normals a fit gives earlier clouds (``tracking.Tracker._share_normals``), ``moved_clouds``
-the remembered clouds moved on (``tracked``), ``joining_radius`` a cloud's neighbourhoods;
+the remembered clouds moved on (``tracked``), ``joining_radius`` a cloud's neighbourhoods,
+``cluster_reach`` the clusters' joining distances (``tracking.Tracker._costs``);
 ``planar_normals`` the neighbourhood scatters of ``tracking.local_normals`` and their
 eigen-decompositions (``eigh3``, Jacobi rotations), ``local_normals`` both at once;
 ``row_norms`` and ``unit_rows`` are ``registration``'s norms and unit directions.
@@ -852,6 +853,20 @@ def joining_radius(ranges, kept, factor, floor, least):
 
 
 @_jit
+def cluster_reach(ranges, members, sizes, factor, floor):
+    """``tracking.Tracker._costs``' joining distance of each cluster: max(``factor``·m,
+    ``floor``) (``segmentation.cluster_distance``), m the median (``np.median``) of the
+    ``ranges`` of its points, cluster c the next ``sizes[c]`` indices of ``members``."""
+    out = np.empty(sizes.shape[0])
+    end = 0
+    for c in range(sizes.shape[0]):
+        rows = members[end : end + sizes[c]]
+        end += sizes[c]
+        out[c] = max(factor * np.median(ranges[rows]), floor)
+    return out
+
+
+@_jit
 def _smaller(a, b):
     """Python's ``min(a, b)`` of two floats: b only if b < a."""
     return b if b < a else a
@@ -1340,6 +1355,7 @@ def _warm_up() -> None:
     shared_normals(p, p, np.ones(4), np.ones(3), np.ones(4), p.copy(), p, 2)
     moved_clouds(p, np.ones((2, 3)), np.ones(2), np.array([1, 3]))
     joining_radius(np.ones(4), np.arange(4), 0.5, 1.0, 5.0)
+    cluster_reach(np.ones(4), np.arange(4), np.array([1, 3]), 0.5, 1.0)
     coarsest_cells(p, 0.5, 2)
     planar_normals(p, np.array([[0, 1, 2]]), np.array([0]), np.zeros((4, 3)), 0.1, 0.05)
     local_normals(p, p, np.ones(3), np.ones(4), 2, 0.1, 0.05)
@@ -1350,6 +1366,7 @@ def _warm_up() -> None:
     plane_args = (0.05, 3.0, 2, (6, 3, 0.1, 1e10, 1.645), 10, 1e-4, 1.345, 1.4826)
     moving_faces(p, tau, np.random.default_rng(0), 0.2, 3, 2, plane_args)
     words, at = np.arange(64, dtype=np.uint32), np.zeros(1, dtype=np.int64)
+    words.setflags(write=False)  # as registration._stream's
     moving_faces(p, tau, (words, at), 0.2, 3, 2, plane_args)
     nearest_face(p, tau, np.eye(3), np.zeros((3, 2)), 2)
 

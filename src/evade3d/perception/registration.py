@@ -103,7 +103,7 @@ POINTS_PER_PARAMETER = 2  # a fit needs at least this many residuals per paramet
 PARAMETERS = {"plane": 4, "cylinder": 5, "sphere": 7}  # (n, u, d); (c, v, R) in 2-D; in 3-D
 P90_TO_SIGMA = 1.645  # 90th percentile of |e| over σ, Gaussian
 MAX_CONDITION = 1e10  # of a Hessian: above it, singular
-STREAM_WORDS = 1 << 16  # 32-bit draws of the fixed stream handed to a compiled fit
+STREAM_WORDS = 1 << 13  # 32-bit draws handed to a compiled fit (measured: a search uses <= 1,216)
 
 
 @dataclass(frozen=True, eq=False)
@@ -562,8 +562,8 @@ def _compiled_faces(
 def _stream(words: int) -> np.ndarray:
     """The first ``words`` 32-bit outputs of ``np.random.default_rng(0)``, in the order its
     ``integers`` takes them (each 64-bit output's low half, then its high half), read-only."""
-    raw = np.random.PCG64(0).random_raw((words + 1) // 2)
-    out = np.column_stack([raw & 0xFFFFFFFF, raw >> 32]).astype(np.uint32).ravel()[:words]
+    raw = np.random.PCG64(0).random_raw((words + 1) // 2).astype("<u8")  # little-endian
+    out = raw.view("<u4").astype(np.uint32)[:words]  # each output's low half first
     out.setflags(write=False)
     return out
 

@@ -155,7 +155,7 @@ def local_normals(
         from evade3d.perception import _kernels  # numba: imported on first use only
 
         ref, query = np.ascontiguousarray(cluster), np.ascontiguousarray(points)
-        origin = np.asarray(sensor, dtype=np.float64)
+        origin = np.ascontiguousarray(sensor, dtype=np.float64)
         return _kernels.local_normals(ref, query, origin, radius, k, PLANAR_RATIO, LINEAR_RATIO)
     view = unit_rows(points - sensor)
     if len(cluster) < k or not len(points):
@@ -460,30 +460,42 @@ class Tracker:
         docstring). A track adjacent to a cluster it is not matched to is no duplicate:
         its points are not seen again, so dropping it would forget them. ``compiled``:
         the loop over tracks and clusters in one numba call
-        (``_kernels.association_costs``: the same arithmetic), else in Python."""
+        (``_kernels.association_costs``: the same arithmetic), else in Python; either
+        way each cluster's joining distance at its median range and the tracks' newest
+        clouds moved on in one call each (``_kernels.cluster_reach``, ``moved_clouds``)."""
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
         time, sensor, pose, points, ranges = ping
         m, n = len(clusters), len(self.tracks)
         if not m or not n:
             return np.full((m, n), np.inf), np.zeros((m, n)), np.full((m, n), np.inf)
-        reach = cluster_distance(
-            np.array([median(ranges[idx]) for idx in clusters]), self.config.ray_spacing
+        factor = CLUSTER_FACTOR * self.config.ray_spacing  # as cluster_distance multiplies
+        sizes = np.array([len(idx) for idx in clusters])
+        reach = _kernels.cluster_reach(
+            ranges, np.concatenate(clusters), sizes, factor, CLUSTER_FLOOR
         )
         seen = [points[thin(idx)] for idx in clusters]
         every = np.concatenate(seen)  # every cluster's points: one query per track
-        moved = [tr.now(tr.clouds[-1], time) for tr in self.tracks]
-        age = np.array([time - tr.clouds[-1].time for tr in self.tracks])
+        newest = [tr.clouds[-1] for tr in self.tracks]
+        age = np.array([time - cloud.time for cloud in newest])
+        counts = np.array([len(cloud.points) for cloud in newest])
+        moved_all, _ = _kernels.moved_clouds(  # Track.now of each newest cloud
+            np.concatenate([cloud.points for cloud in newest]),
+            np.array([tr.velocity for tr in self.tracks]),
+            age,
+            counts,
+        )
+        moved = pieces(moved_all, counts.tolist())
         sigma = np.sqrt(np.linalg.eigvalsh(np.array([tr.kf.P for tr in self.tracks]))[:, -1]) * age
         # only a resolved cluster compares the part both pings could see
         in_now, in_then = self._overlaps(ping, moved, every, any(reach <= OBLIQUE_MAX))
-        normals = [tr.clouds[-1].surface_normals() for tr in self.tracks]
+        normals = [cloud.surface_normals() for cloud in newest]
         if compiled:
-            from evade3d.perception import _kernels  # numba: imported on first use only
-
             return _kernels.association_costs(
                 every,
                 np.cumsum([len(q) for q in seen]),
-                np.concatenate(moved),
-                np.cumsum([len(x) for x in moved]),
+                moved_all,
+                np.cumsum(counts),
                 np.concatenate(normals),
                 reach,
                 sigma,
