@@ -1,7 +1,7 @@
 """The fused numba steps of the tracked perception give what the steps they replace give,
 bit for bit: the association's cost matrices, the cylinder's count of distinct points, the
 planes' draws from a fixed stream, the filter's prediction, the normals shared with earlier
-clouds, a fit's window."""
+clouds, a fit's window, the field of view on its edges."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from evade3d.config import BoxConfig, ControllerConfig, SonarConfig
+from evade3d.geometry import rot_yaw_pitch as sonar_rotation
 from evade3d.perception import tracking
 from evade3d.perception.registration import _distinct_xy
 from evade3d.perception.tracked import TrackedPerception
@@ -226,3 +227,27 @@ def test_cluster_reach_is_the_joining_distance_at_the_median_range():
         sizes = np.array([len(c) for c in clusters])
         got = _kernels.cluster_reach(ranges, order, sizes, CLUSTER_FACTOR * spacing, CLUSTER_FLOOR)
         np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("fov_deg", [(180.0, 180.0), (50.0, 30.0), (360.0, 180.0), (2.0, 179.0)])
+def test_field_of_view_on_its_edges_equals_the_sonar(fov_deg):
+    # angles within 1e-6 rad of each bound (its arctan2 decides) and far from them
+    from evade3d.perception.tracked import FieldOfView
+
+    config = SonarConfig(horizontal_fov_deg=fov_deg[0], vertical_fov_deg=fov_deg[1])
+    sonar, rng = Sonar(config), np.random.default_rng(12)
+    h, v = config.horizontal_fov / 2.0, config.vertical_fov / 2.0
+    near = np.concatenate([np.linspace(-1e-6, 1e-6, 801), [0.0, 1e-15, -1e-15, 1e-10, -1e-10]])
+    azimuth = np.concatenate([h + near, -h + near, rng.uniform(-np.pi, np.pi, 800)])
+    elevation = np.concatenate([v + near, -v - near, rng.uniform(-np.pi / 2, np.pi / 2, 800)])
+    az, el = rng.permutation(azimuth), rng.permutation(elevation)  # each edge with others
+    rho = rng.uniform(0.0, 1.2 * config.range, len(az))
+    body = rho[:, None] * np.column_stack(
+        [np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), -np.sin(el)]
+    )
+    body = np.vstack([body, [[0.0, 0.0, 0.0], [0.0, 0.0, 5.0], [-5.0, 0.0, 0.0], [0.0, 5.0, 0.0]]])
+    for psi, theta in ((0.0, 0.0), (-2.0, 0.4)):
+        q = rng.normal(0.0, 20.0, 3)
+        points = q + body @ sonar_rotation(psi, theta).T
+        want = FieldOfView(sonar, compiled=False)(q, psi, theta, points)
+        np.testing.assert_array_equal(FieldOfView(sonar)(q, psi, theta, points), want)

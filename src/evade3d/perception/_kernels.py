@@ -87,17 +87,40 @@ def same_surface(u, points, ranges, i, j, bound, beta_min, max_gap, keep):
 def in_view(body, max_range, half_h, half_v):
     """``sonar.Sonar.in_field_of_view``'s test of body-frame points (n, 3), with its
     arithmetic: within ``max_range`` [m], |azimuth| ≤ ``half_h`` and |elevation| ≤
-    ``half_v`` [rad]; (n,) bool."""
+    ``half_v`` [rad]; (n,) bool. Each angle is first compared by its cosine
+    (``_clearly``): only within 1e-9 of the bound's is its arctan2 taken."""
+    cos_h, cos_v = math.cos(half_h), math.cos(half_v)
     out = np.empty(body.shape[0], dtype=np.bool_)
     for r in range(body.shape[0]):
         x, y, z = body[r, 0], body[r, 1], body[r, 2]
         horiz = np.hypot(x, y)
-        out[r] = (
-            np.hypot(horiz, z) <= max_range
-            and abs(np.arctan2(y, x)) <= half_h
-            and abs(np.arctan2(-z, horiz)) <= half_v
-        )
+        reach = np.hypot(horiz, z)
+        if not reach <= max_range:
+            out[r] = False
+            continue
+        side = _clearly(x, horiz, cos_h)  # |azimuth| vs half_h
+        if side == 0:
+            side = 1 if abs(np.arctan2(y, x)) <= half_h else -1
+        if side < 0:
+            out[r] = False
+            continue
+        side = _clearly(horiz, reach, cos_v)  # |elevation| vs half_v
+        if side == 0:
+            side = 1 if abs(np.arctan2(-z, horiz)) <= half_v else -1
+        out[r] = side > 0
     return out
+
+
+@_jit
+def _clearly(near, length, cos_bound):
+    """+1 if the angle θ ∈ [0, π] with cos θ = ``near`` / ``length`` is below the bound
+    whose cosine is ``cos_bound`` by more than 1e-9 in cosine (so by more than 1e-9 rad,
+    beyond any rounding of arctan2, hypot and cos), −1 if above it so, else 0."""
+    if near > length * (cos_bound + 1e-9):
+        return 1
+    if near < length * (cos_bound - 1e-9):
+        return -1
+    return 0
 
 
 @_jit

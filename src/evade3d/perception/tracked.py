@@ -83,8 +83,9 @@ def _first_per_voxel(points: FloatArray, voxel: float) -> np.ndarray:
 class FieldOfView:
     """``Sonar.in_field_of_view`` of ``sonar`` without its input checks: the rotation of
     each pose computed once (``body_rotation``), the angles in one numba call
-    (``_kernels.in_view``: the sonar's arithmetic, the same booleans); ``compiled=False``
-    calls the sonar's."""
+    (``_kernels.in_view``: the sonar's arithmetic where an angle is within 1e-9 of its
+    bound, a comparison of cosines elsewhere, the same booleans; measured: 30 against 13
+    us for 600 points); ``compiled=False`` calls the sonar's."""
 
     def __init__(self, sonar: Sonar, compiled: bool = True) -> None:
         self.sonar = sonar
@@ -267,7 +268,8 @@ class TrackedPerception:
 
         clouds = [c for _, cs in past for c in cs]
         counts = np.array([len(c.points) for c in clouds])
-        vel = np.array([tr.velocity for tr, cs in past for _ in cs]).reshape(-1, 3)  # per cloud
+        per_track = np.array([tr.velocity for tr, _ in past])
+        vel = np.repeat(per_track, [len(cs) for _, cs in past], axis=0)  # per cloud
         world, age = _kernels.moved_clouds(  # Track.now of each
             np.concatenate([c.points for c in clouds]),
             vel,
