@@ -150,3 +150,21 @@ def test_use_sonar_tells_the_perception_and_the_decision_the_field_of_view():
     paper = Evader(controller=PAPER)
     paper.use_sonar(narrow)  # a perception that does not model the sonar: no error
     assert paper.field_of_view == pytest.approx((np.radians(50.0), np.radians(40.0)))
+
+
+def test_unsure_points_are_of_unknown_velocity_and_ahead_or_in_this_ping():
+    from evade3d.control.controller import _unsure
+    from evade3d.perception.tracked import TrackedPerception
+
+    r = VehicleConfig().safety_radius
+    perception = TrackedPerception(ControllerConfig(), r)
+    y, z = np.meshgrid(np.linspace(-5.0, 5.0, 4), np.linspace(-5.0, 5.0, 4))
+    blob = np.column_stack([np.full(y.size, 60.0), y.ravel(), 10.0 + z.ravel()])
+    q = np.array([0.0, 0.0, 10.0])
+    first = perception.update(0.0, q, 0.0, 0.0, blob)
+    assert _unsure(first, r, q, 0.0, 0.0).all()  # a new track: no velocity yet
+    turned = perception.update(1.0, q, np.pi, 0.0, np.empty((0, 3)))
+    assert turned.details["remembered_points"] > 0  # out of view, behind the vehicle now
+    assert (turned.radii > r + 1.0).all()  # widened, but passed: not to be kept in view
+    assert not _unsure(turned, r, q, np.pi, 0.0).any()
+    assert _unsure(turned, r, q, 0.4 * np.pi, 0.0).all()  # ahead of another heading

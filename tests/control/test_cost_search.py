@@ -3,7 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from evade3d.config import ControllerConfig, VehicleConfig
+from evade3d.config import ControllerConfig, SonarConfig, VehicleConfig
 from evade3d.control.controller import Evader
 from evade3d.control.cost_search import (
     CostSearch,
@@ -12,11 +12,13 @@ from evade3d.control.cost_search import (
     conflict_times,
     first_two,
     near_term_intrusion,
+    out_of_view,
     representatives,
 )
 from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.control.safety import LemmaChecker
 from evade3d.geometry import yaw_pitch
+from evade3d.sonar import Sonar
 
 from ..situations import make_situation
 
@@ -538,3 +540,48 @@ def test_in_free_water_heading_away_from_the_goal_it_turns_back():
     assert d.branch == "goal"  # Eq. (22): the largest turn toward the goal
     turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
     assert turned == pytest.approx(LIM.max_turn_rate * 1.0)
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_out_of_view_is_the_sonars_field_of_view_from_the_next_ping(compiled):
+    rng = np.random.default_rng(5)
+    cfg = SonarConfig(horizontal_fov_deg=50.0, vertical_fov_deg=30.0, range=1e6)
+    fov = (cfg.horizontal_fov, cfg.vertical_fov)
+    q, pts = rng.normal(size=3) * 10.0, rng.normal(size=(60, 3)) * 50.0
+    cands = rng.normal(size=(200, 3)) * 5.0
+    share = out_of_view(q, cands, 2.0, pts, fov, compiled=compiled)
+    sonar = Sonar(cfg)
+    expected = [
+        np.mean(
+            ~sonar.in_field_of_view(q + 2.0 * c, *yaw_pitch(c), pts) & ((pts - q - 2.0 * c) @ c > 0)
+        )
+        for c in cands
+    ]
+    np.testing.assert_allclose(share, expected, atol=1e-12)
+    assert share.min() < share.max()
+    wide = out_of_view(q, cands, 2.0, pts, (np.pi, np.pi), compiled=compiled)
+    assert not wide.any()  # a 180 deg view loses only what falls behind
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_it_keeps_an_obstacle_of_unknown_velocity_in_view(compiled):
+    # a blob 110 m off, 22 deg to starboard, velocity unknown (radius 2r): without the
+    # flag the static clearance turns the vehicle to port, out of a 50 deg view
+    rng = np.random.default_rng(4)
+    bearing = np.radians(22.0)
+    pts = Q + 110.0 * np.array([-np.sin(bearing), np.cos(bearing), 0.0])
+    pts = pts + rng.normal(size=(40, 3)) * 4.0
+    fov = (np.radians(50.0), np.radians(50.0))
+    cfg = ControllerConfig(
+        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
+    )
+    s = situation(np.array([0.0, 10.0, 0.0]), pts, np.zeros(3), radius=20.0, cfg=cfg)
+    s = dataclasses.replace(s, field_of_view=fov, safety_radius=10.0)
+    unseen = {}
+    for flagged in (False, True):
+        unsure = np.full(len(pts), flagged)
+        d = CostSearch()(dataclasses.replace(s, point_unsure=unsure))
+        unseen[flagged] = out_of_view(Q, d.command[None], 1.0, pts, fov)[0]
+        assert d.branch == "cost"
+        assert d.details["chosen"]["watch"] == pytest.approx(unseen[flagged] if flagged else 0.0)
+    assert unseen[True] < unseen[False]

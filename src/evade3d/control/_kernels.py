@@ -230,6 +230,31 @@ def cost_terms(
 
 
 @_jit
+def out_of_view(position, cands, dt, points, cos_h, cos_v, out):
+    """``cost_search.out_of_view``: per candidate, the share of points ahead of it but
+    outside its view (cos_h, cos_v: cosines of the half fields of view) from q + c·dt."""
+    k = points.shape[0]
+    for i in range(cands.shape[0]):
+        c0, c1, c2 = cands[i, 0], cands[i, 1], cands[i, 2]
+        psi = np.arctan2(c1, c0)
+        theta = np.arctan2(-c2, np.hypot(c0, c1))
+        cp, sp, ct, st = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta)
+        q0, q1, q2 = position[0] + dt * c0, position[1] + dt * c1, position[2] + dt * c2
+        unseen = 0
+        for j in range(k):
+            r0, r1, r2 = points[j, 0] - q0, points[j, 1] - q1, points[j, 2] - q2
+            along = cp * r0 + sp * r1
+            x = ct * along - st * r2
+            y = -sp * r0 + cp * r1
+            z = st * along + ct * r2
+            across = np.sqrt(x * x + y * y)
+            seen = x >= cos_h * across and across >= cos_v * np.sqrt(across * across + z * z)
+            if x > 0.0 and not seen:
+                unseen += 1
+        out[i] = unseen / k
+
+
+@_jit
 def clear_of_surface(vel, z0, dt, max_turn_rate, top, out):
     """``CostSearch._clear_of_surface`` per candidate, in numpy's order of operations.
     The levelling time lies in [0, arcsin(1)/α], under 2/α: a climb that ends the step

@@ -24,10 +24,10 @@ from evade3d.control.safety import LemmaChecker
 from evade3d.control.situation import Decision, Situation
 from evade3d.control.thinning import MAX_POINTS, Thinning, thin_cloud
 from evade3d.errors import InputError
-from evade3d.geometry import FloatArray, yaw_pitch
-from evade3d.perception.base import Perception
+from evade3d.geometry import FloatArray, heading, yaw_pitch
+from evade3d.perception.base import Perceived, Perception
 from evade3d.perception.paper import PaperPerception
-from evade3d.perception.tracked import TrackedPerception
+from evade3d.perception.tracked import LOW_CONFIDENCE_WIDENING, TrackedPerception
 
 BRANCHES = ("goal", "max-turn", "algorithm-1", "algorithm-2", "fallback")
 METHODS = {"paper": paper.decide, "evade3d": CostSearch, **BASELINES}
@@ -71,6 +71,19 @@ def _vector(name: str, value: ArrayLike) -> FloatArray:
     if not np.all(np.isfinite(v)):
         raise InputError(f"{name} must be finite, got {v.tolist()}")
     return v
+
+
+def _unsure(
+    seen: Perceived, safety_radius: float, position: FloatArray, psi: float, theta: float
+) -> np.ndarray:
+    """(n,) bool: the points of unknown velocity (perception widened them by more than
+    ``LOW_CONFIDENCE_WIDENING``) of this ping, and the remembered ones (after the ping's,
+    as ``TrackedPerception`` gives them) still ahead of the vehicle: what it has passed,
+    it need not look at again."""
+    unsure = seen.radii > safety_radius + LOW_CONFIDENCE_WIDENING
+    first = len(unsure) - int(seen.details.get("remembered_points", 0))
+    unsure[first:] &= (seen.points[first:] - position) @ heading(psi, theta) > 0.0
+    return unsure
 
 
 def clean_points(points: ArrayLike) -> tuple[FloatArray, int]:
@@ -146,6 +159,7 @@ class Evader:
         here: 12 s, and 0.5 s loading the cache later), and the first cloud of more than
         ``thinning.MAX_POINTS`` points or of more than 256 compiles its own."""
         probe = Evader(self.vehicle, self.config, self.dt, self.designated_depth)
+        probe.field_of_view = self.field_of_view or (np.pi, np.pi)  # new tracks: watched
         speed = 0.5 * (self.limits.min_speed + self.limits.max_speed)
         q, v, goal = np.zeros(3), np.array([speed, 0.0, 0.0]), np.array([1e3, 0.0, 0.0])
         for k, n in enumerate((64, 1_024, MAX_POINTS + 1)):
@@ -236,6 +250,9 @@ class Evader:
             explain=self.explain,
             field_of_view=self.field_of_view,
             data_age=float(seen.details.get("data_age", 0.0)) if missing else 0.0,
+            point_unsure=None
+            if missing
+            else _unsure(seen, self.vehicle.safety_radius, q, psi, theta),
         )
         decision: Decision = self.decide(situation)  # Sections 5-6
         cmd = np.array(decision.command, dtype=float)

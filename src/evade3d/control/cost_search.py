@@ -36,6 +36,16 @@ Cost terms (weights in :class:`CostWeights`):
   -> 7.9 % in ``gap``; collisions 4 -> 6 in 5,000, 8 -> 5 in 1,000 dense, 0 -> 0 in
   400 ``static-field`` and ``gap``, 0 -> 3 in seeds 0-19 of the bundled dense
   scenarios (paper-1-dense 13 and 19, paper-2-dense 7); gap timeouts 7 -> 6 of 200;
+- ``watch``: the share of the points of unknown velocity (``Situation.point_unsure``:
+  perception's low confidence, e.g. a track seen in fewer pings than its fit needs)
+  that the candidate leaves ahead of it but outside the sonar's field of view at the
+  next ping, when the view is known (``Evader.use_sonar``); 0 for the paper's 180° view.
+  With a 50° view the vehicle otherwise turned away from an obstacle seen in two pings
+  as if it were static, and never saw it move. Measured, paired (dense sonar, 200 per
+  moving class, sweep seed 0): collisions 5 -> 2 in 1,000, side flips 5.3 -> 3.9 %;
+  seeds 0-19 of paper-*-dense: 3 -> 1 collision. Counting every point of unknown
+  velocity out of view, behind too, cost the paper sonar's ``gap`` class 2 of 200
+  goals and raised its side flips 8.0 -> 9.0 %;
 - ``pace``: 1 − s/s_max, the candidate's speed s: where no candidate gains on the goal
   (along a wall between the vehicle and the goal), progress alone prefers the slowest,
   which regresses least, and the vehicle crawls along the wall at min_speed until the
@@ -91,6 +101,7 @@ _TERMS = tuple("progress turn speed_change pace colregs reversal depth side _sid
 _CHUNK_ELEMENTS = 32_768  # candidate-point pairs per numpy batch: small enough for the cache
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
 ESCAPE_STEPS = 3  # steps ahead in which an unsafe candidate's intrusion is weighed first
+WATCHED = 64  # points of unknown velocity standing in for them in the watch term
 REPRESENTATIVES = 256  # points standing in for the cloud in the cost terms (x4 if none safe)
 _FIRST_BATCH = 64  # candidates checked first, in order of their cost bound (then doubling)
 _MAX_BATCH = 1024
@@ -108,6 +119,7 @@ class CostWeights:
     side: float = 0.3
     pace: float = 0.2
     reversal: float = 0.1
+    watch: float = 0.3
 
 
 def conflict_times(
@@ -170,6 +182,40 @@ def conflict_times(
         margin[lo : lo + step] = (np.sqrt(d2) - radii).min(axis=1)
         intrusion[lo : lo + step] = np.maximum(radii - np.sqrt(d2_s), 0.0).max(axis=1)
     return ttc, margin, intrusion
+
+
+def out_of_view(
+    position: FloatArray,
+    candidates: FloatArray,
+    dt: float,
+    points: FloatArray,
+    field_of_view: tuple[float, float],
+    compiled: bool = False,
+) -> FloatArray:
+    """(m,) share of ``points`` ahead of each candidate (x > 0 in its body frame) but
+    outside the sonar's field of view (horizontal, vertical full angles, rad) at the
+    next ping, from q + c·dt looking along c (``Sonar.in_field_of_view`` without its
+    range): those it is about to lose sight of; what falls behind it has passed (so the
+    share is 0 for a view of 180° both ways). |azimuth| <= a is tested as x >= cos(a)·
+    hypot(x, y), |elevation| <= b as hypot(x, y) >= cos(b)·‖(x, y, z)‖."""
+    cos_h, cos_v = np.cos(0.5 * field_of_view[0]), np.cos(0.5 * field_of_view[1])
+    if compiled:
+        from evade3d.control import _kernels
+
+        out = np.empty(len(candidates))
+        _kernels.out_of_view(position, candidates, float(dt), points, cos_h, cos_v, out)
+        return out
+    psi = np.arctan2(candidates[:, 1], candidates[:, 0])
+    theta = np.arctan2(-candidates[:, 2], np.hypot(candidates[:, 0], candidates[:, 1]))
+    cp, sp, ct, st = (f(a)[None, :] for a in (psi, theta) for f in (np.cos, np.sin))
+    rel = points[:, None, :] - (position + dt * candidates)[None, :, :]  # (k, m, 3)
+    along = cp * rel[..., 0] + sp * rel[..., 1]
+    x = ct * along - st * rel[..., 2]  # the body frame of yaw ψ, pitch θ (z down)
+    y = -sp * rel[..., 0] + cp * rel[..., 1]
+    z = st * along + ct * rel[..., 2]
+    across = np.sqrt(x * x + y * y)
+    seen = (x >= cos_h * across) & (across >= cos_v * np.sqrt(across * across + z * z))
+    return np.count_nonzero((x > 0.0) & ~seen, axis=0) / len(points)
 
 
 def near_term_intrusion(
@@ -660,7 +706,7 @@ class CostSearch:
                 float(lim.max_speed * s.dt), float(s.dt), float(g_hat[0]), float(g_hat[1]),
                 float(self._side), out,
             )  # fmt: skip
-            return dict(zip(_TERMS, out, strict=True))
+            return {**dict(zip(_TERMS, out, strict=True)), "watch": self._watch(s, vel)}
         turn_sign = _turn_sign(yaw_off)
         speed = np.linalg.norm(vel, axis=1)
         cos_turn = np.clip(vel @ h / np.maximum(speed, 1e-12), -1.0, 1.0)
@@ -695,4 +741,19 @@ class CostSearch:
             else (np.zeros(len(vel)))
         )
         terms["_side"] = side
+        terms["watch"] = self._watch(s, vel)
         return terms
+
+    @staticmethod
+    def _watch(s: Situation, vel: FloatArray) -> FloatArray:
+        """The ``watch`` term: the share of the points of unknown velocity (perception's
+        low confidence) that the candidate leaves out of the sonar's view at the next
+        ping; 0 where the field of view is not known or every velocity is."""
+        unsure, view = s.point_unsure, s.field_of_view
+        if view is None or min(view) >= np.pi or unsure is None or not unsure.any():
+            return np.zeros(len(vel))  # (180° both ways: nothing ahead is out of view)
+        rows = np.flatnonzero(unsure)
+        rows = rows[:: max(1, -(-len(rows) // WATCHED))]  # at most WATCHED, evenly spread
+        compiled = s.config.implementation == "compiled"
+        pts = np.ascontiguousarray(s.points[rows])
+        return out_of_view(s.position, vel, s.dt, pts, s.field_of_view, compiled=compiled)

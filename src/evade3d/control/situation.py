@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from evade3d.config import ControllerConfig
 from evade3d.control.limits import SpeedWindow, VehicleLimits
 from evade3d.control.safety import LemmaChecker
@@ -42,6 +44,7 @@ class Situation:
     explain: bool = False  # a method may return its whole candidate grid in details
     field_of_view: tuple[float, float] | None = None  # rad (horizontal, vertical), if known
     data_age: float = 0.0  # s: > 0 when no ping came and the points are aged data
+    point_unsure: np.ndarray | None = None  # (n,) bool: velocity not known (low confidence)
 
 
 @dataclass(frozen=True)
