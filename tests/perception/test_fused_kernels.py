@@ -251,3 +251,43 @@ def test_field_of_view_on_its_edges_equals_the_sonar(fov_deg):
         points = q + body @ sonar_rotation(psi, theta).T
         want = FieldOfView(sonar, compiled=False)(q, psi, theta, points)
         np.testing.assert_array_equal(FieldOfView(sonar)(q, psi, theta, points), want)
+
+
+def _planar_reference(cloud, neighbours, rows, normals, planar_ratio, linear_ratio):
+    """``_kernels.planar_normals`` as it was: numpy's mean and scatter, ``eigh3``."""
+    from evade3d.perception import _kernels
+
+    for i, nb in enumerate(neighbours):
+        mean = np.zeros(3)
+        for j in nb:
+            mean += cloud[j]
+        mean /= len(nb)
+        scatter = np.zeros((3, 3))
+        for j in nb:
+            dev = cloud[j] - mean
+            scatter += dev[:, None] * dev[None, :]
+        lam, vec = _kernels.eigh3(scatter)
+        if lam[0] <= planar_ratio * lam[1] and lam[1] >= linear_ratio * lam[2]:
+            normals[rows[i]] = vec[:, 0]
+
+
+def test_planar_normals_in_scalars_equal_eigh3s():
+    from evade3d.perception import _kernels
+
+    rng = np.random.default_rng(13)
+    for trial in range(60):
+        n = int(rng.integers(6, 120))
+        cloud = rng.normal(0.0, 5.0, (n, 3))
+        if trial % 4 == 1:
+            cloud[:, 2] *= 1e-3  # a patch of surface
+        if trial % 4 == 2:
+            cloud = np.round(cloud)  # a lattice: equal eigenvalues, zeros
+        if trial % 4 == 3:
+            cloud[:, 1:] = 0.0  # a line
+        neighbours, rows = rng.integers(0, n, (n, 6)), np.arange(n)
+        want = rng.normal(size=(n, 3))
+        got = want.copy()
+        _planar_reference(cloud, neighbours, rows, want, 0.1, 0.05)
+        _kernels.planar_normals(cloud, neighbours, rows, got, 0.1, 0.05)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(np.signbit(got), np.signbit(want))

@@ -737,6 +737,16 @@ def eigh3(a):
     eigenvalues (3,) and unit eigenvectors as the columns of a (3, 3)."""
     a = a.copy()
     vec = np.eye(3)
+    _jacobi3(a, vec)
+    lam = np.array([a[0, 0], a[1, 1], a[2, 2]])
+    order = np.argsort(lam)
+    return lam[order], np.ascontiguousarray(vec[:, order])
+
+
+@_jit
+def _jacobi3(a, vec):
+    """``eigh3``'s rotations in place: ``a`` to its eigenvalues on its diagonal, ``vec``
+    (the identity) to their eigenvectors, its columns."""
     for _ in range(32):
         off = a[0, 1] ** 2 + a[0, 2] ** 2 + a[1, 2] ** 2
         if off <= 1e-34 * (a[0, 0] ** 2 + a[1, 1] ** 2 + a[2, 2] ** 2):
@@ -756,31 +766,59 @@ def eigh3(a):
                 ap, aq = a[p, k], a[q, k]
                 a[p, k], a[q, k] = c * ap - s * aq, s * ap + c * aq
             a[p, q] = a[q, p] = 0.0
-    lam = np.array([a[0, 0], a[1, 1], a[2, 2]])
-    order = np.argsort(lam)
-    return lam[order], np.ascontiguousarray(vec[:, order])
+
+
+@_jit
+def _below(a, b):
+    """numba's float order of ``np.argsort``: a < b, NaN last."""
+    return not np.isnan(a) and (np.isnan(b) or a < b)
+
+
+@_jit
+def _order3(x0, x1, x2):
+    """``np.argsort`` of three values as numba sorts so few (insertion, stable)."""
+    values, order = (x0, x1, x2), [0, 1, 2]
+    for i in range(1, 3):
+        j = i
+        while j > 0 and _below(values[i], values[order[j - 1]]):
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = i
+    return order[0], order[1], order[2]
 
 
 @_jit
 def planar_normals(cloud, neighbours, rows, normals, planar_ratio, linear_ratio):
     """``tracking.local_normals``' step: for each i, the least-variance axis of the points
     ``cloud[neighbours[i]]`` into ``normals[rows[i]]`` if they spread as a patch of surface
-    (λ_min ≤ ``planar_ratio`` · λ_mid and λ_mid ≥ ``linear_ratio`` · λ_max)."""
+    (λ_min ≤ ``planar_ratio`` · λ_mid and λ_mid ≥ ``linear_ratio`` · λ_max): ``eigh3``'s
+    arithmetic, in scalars and two work matrices (no array made per point)."""
     k = neighbours.shape[1]
+    a, vec = np.empty((3, 3)), np.empty((3, 3))
     for i in range(neighbours.shape[0]):
-        mean = np.zeros(3)
+        m0 = m1 = m2 = 0.0
         for n in range(k):
-            mean += cloud[neighbours[i, n]]
-        mean /= k
-        scatter = np.zeros((3, 3))
+            j = neighbours[i, n]
+            m0, m1, m2 = m0 + cloud[j, 0], m1 + cloud[j, 1], m2 + cloud[j, 2]
+        m0, m1, m2 = m0 / k, m1 / k, m2 / k
+        s00 = s01 = s02 = s11 = s12 = s22 = 0.0
         for n in range(k):
-            dev = cloud[neighbours[i, n]] - mean
-            for c in range(3):
-                for d in range(3):
-                    scatter[c, d] += dev[c] * dev[d]
-        lam, vec = eigh3(scatter)
-        if lam[0] <= planar_ratio * lam[1] and lam[1] >= linear_ratio * lam[2]:
-            normals[rows[i]] = vec[:, 0]
+            j = neighbours[i, n]
+            d0, d1, d2 = cloud[j, 0] - m0, cloud[j, 1] - m1, cloud[j, 2] - m2
+            s00, s01, s02 = s00 + d0 * d0, s01 + d0 * d1, s02 + d0 * d2
+            s11, s12, s22 = s11 + d1 * d1, s12 + d1 * d2, s22 + d2 * d2
+        a[0, 0], a[0, 1], a[0, 2] = s00, s01, s02
+        a[1, 0], a[1, 1], a[1, 2] = s01, s11, s12
+        a[2, 0], a[2, 1], a[2, 2] = s02, s12, s22
+        vec[:] = 0.0
+        vec[0, 0] = vec[1, 1] = vec[2, 2] = 1.0
+        _jacobi3(a, vec)
+        o0, o1, o2 = _order3(a[0, 0], a[1, 1], a[2, 2])
+        lam0, lam1, lam2 = a[o0, o0], a[o1, o1], a[o2, o2]
+        if lam0 <= planar_ratio * lam1 and lam1 >= linear_ratio * lam2:
+            normals[rows[i], 0] = vec[0, o0]
+            normals[rows[i], 1] = vec[1, o0]
+            normals[rows[i], 2] = vec[2, o0]
 
 
 @_jit
