@@ -42,8 +42,9 @@ Cost terms (weights in :class:`CostWeights`):
   next ping, when the view is known (``Evader.use_sonar``); 0 for the paper's 180° view.
   With a 50° view the vehicle otherwise turned away from an obstacle seen in two pings
   as if it were static, and never saw it move. Measured, paired (dense sonar, 200 per
-  moving class, sweep seed 0): collisions 5 -> 2 in 1,000, side flips 5.3 -> 3.9 %;
-  seeds 0-19 of paper-*-dense: 3 -> 1 collision. Counting every point of unknown
+  moving class): collisions 5 -> 2 in 1,000 with sweep seed 0 and 8 -> 6 with seed 1,
+  side flips 5.3 -> 3.9 % and 5.1 -> 3.9 %; seeds 0-19 of paper-*-dense: 3 -> 1
+  collision. Counting every point of unknown
   velocity out of view, behind too, cost the paper sonar's ``gap`` class 2 of 200
   goals and raised its side flips 8.0 -> 9.0 %;
 - ``pace``: 1 − s/s_max, the candidate's speed s: where no candidate gains on the goal
