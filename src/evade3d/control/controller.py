@@ -159,7 +159,7 @@ class Evader:
         here: 12 s, and 0.5 s loading the cache later), and the first cloud of more than
         ``thinning.MAX_POINTS`` points or of more than 256 compiles its own."""
         probe = Evader(self.vehicle, self.config, self.dt, self.designated_depth)
-        probe.field_of_view = self.field_of_view or (np.pi, np.pi)  # new tracks: watched
+        probe.field_of_view = (0.5 * np.pi, 0.5 * np.pi)  # narrow: new tracks are watched
         speed = 0.5 * (self.limits.min_speed + self.limits.max_speed)
         q, v, goal = np.zeros(3), np.array([speed, 0.0, 0.0]), np.array([1e3, 0.0, 0.0])
         for k, n in enumerate((64, 1_024, MAX_POINTS + 1)):
