@@ -251,7 +251,7 @@ class Evader:
             field_of_view=self.field_of_view,
             data_age=float(seen.details.get("data_age", 0.0)) if missing else 0.0,
             point_unsure=None
-            if missing
+            if missing or self.field_of_view is None  # only the watch term asks
             else _unsure(seen, self.vehicle.safety_radius, q, psi, theta),
         )
         decision: Decision = self.decide(situation)  # Sections 5-6

@@ -44,9 +44,8 @@ Cost terms (weights in :class:`CostWeights`):
   as if it were static, and never saw it move. Measured, paired (dense sonar, 200 per
   moving class): collisions 5 -> 2 in 1,000 with sweep seed 0 and 8 -> 6 with seed 1,
   side flips 5.3 -> 3.9 % and 5.1 -> 3.9 %; seeds 0-19 of paper-*-dense: 3 -> 1
-  collision. Counting every point of unknown
-  velocity out of view, behind too, cost the paper sonar's ``gap`` class 2 of 200
-  goals and raised its side flips 8.0 -> 9.0 %;
+  collision. Counting every point of unknown velocity out of view, behind too, cost
+  the paper sonar's ``gap`` class 2 of 200 goals and raised its side flips 8.0 -> 9.0 %;
 - ``pace``: 1 − s/s_max, the candidate's speed s: where no candidate gains on the goal
   (along a wall between the vehicle and the goal), progress alone prefers the slowest,
   which regresses least, and the vehicle crawls along the wall at min_speed until the
@@ -747,9 +746,9 @@ class CostSearch:
 
     @staticmethod
     def _watch(s: Situation, vel: FloatArray) -> FloatArray:
-        """The ``watch`` term: the share of the points of unknown velocity (perception's
-        low confidence) that the candidate leaves out of the sonar's view at the next
-        ping; 0 where the field of view is not known or every velocity is."""
+        """The ``watch`` term: ``out_of_view`` of the points of unknown velocity
+        (perception's low confidence, at most ``WATCHED`` of them); 0 where the field
+        of view is not known or every velocity is."""
         unsure, view = s.point_unsure, s.field_of_view
         if view is None or min(view) >= np.pi or unsure is None or not unsure.any():
             return np.zeros(len(vel))  # (180° both ways: nothing ahead is out of view)
