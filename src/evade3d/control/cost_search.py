@@ -44,8 +44,9 @@ Cost terms (weights in :class:`CostWeights`):
   as if it were static, and never saw it move. Measured, paired (dense sonar, 200 per
   moving class): collisions 5 -> 2 in 1,000 with sweep seed 0 and 8 -> 6 with seed 1,
   side flips 5.3 -> 3.9 % and 5.1 -> 3.9 %; seeds 0-19 of paper-*-dense: 3 -> 1
-  collision. Counting every point of unknown velocity out of view, behind too, cost
-  the paper sonar's ``gap`` class 2 of 200 goals and raised its side flips 8.0 -> 9.0 %;
+  collision. Counting the points that fall behind the candidate too (so the paper
+  sonar's runs change): its ``gap`` class reached the goal in 190-191 of 200 instead
+  of 192, side flips 8.6-9.0 % instead of 8.0 %;
 - ``pace``: 1 − s/s_max, the candidate's speed s: where no candidate gains on the goal
   (along a wall between the vehicle and the goal), progress alone prefers the slowest,
   which regresses least, and the vehicle crawls along the wall at min_speed until the
