@@ -97,7 +97,7 @@ from evade3d.control.search import (
 from evade3d.control.situation import Decision, Situation
 from evade3d.geometry import FloatArray, rot_yaw_pitch, vector_norm
 
-# the per-candidate terms in the order ``CostSearch._terms`` returns them
+# the per-candidate terms in the order ``CostSearch._command_terms`` returns them
 _TERMS = tuple("progress turn speed_change pace colregs reversal depth side _side".split())
 _CHUNK_ELEMENTS = 32_768  # candidate-point pairs per numpy batch: small enough for the cache
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
@@ -687,7 +687,19 @@ class CostSearch:
         yaw_off: FloatArray,
         goal_conflicts: bool,
     ) -> dict[str, FloatArray]:
-        """Every cost term but clearance (which needs the points), per candidate."""
+        """Every cost term but clearance (which needs the points' motion), per candidate."""
+        terms = self._command_terms(s, vel, yaw_off, goal_conflicts)
+        terms["watch"] = self._watch(s, vel)
+        return terms
+
+    def _command_terms(
+        self,
+        s: Situation,
+        vel: FloatArray,
+        yaw_off: FloatArray,
+        goal_conflicts: bool,
+    ) -> dict[str, FloatArray]:
+        """The terms of the command and the goal alone (``_TERMS``), per candidate."""
         lim = s.limits
         g = s.goal - s.position
         g_hat = g / max(vector_norm(g), 1e-9)
@@ -707,7 +719,7 @@ class CostSearch:
                 float(lim.max_speed * s.dt), float(s.dt), float(g_hat[0]), float(g_hat[1]),
                 float(self._side), out,
             )  # fmt: skip
-            return {**dict(zip(_TERMS, out, strict=True)), "watch": self._watch(s, vel)}
+            return dict(zip(_TERMS, out, strict=True))
         turn_sign = _turn_sign(yaw_off)
         speed = np.linalg.norm(vel, axis=1)
         cos_turn = np.clip(vel @ h / np.maximum(speed, 1e-12), -1.0, 1.0)
@@ -742,7 +754,6 @@ class CostSearch:
             else (np.zeros(len(vel)))
         )
         terms["_side"] = side
-        terms["watch"] = self._watch(s, vel)
         return terms
 
     @staticmethod
