@@ -451,3 +451,47 @@ def test_world_min_distance_along_matches_obstacles_and_sampling():
         sampled = min(brute_min_along(o, a, b, t0, t0 + 1.0, n=20_001) for o in world.obstacles)
         assert dist <= sampled + 1e-9
     assert World().min_distance_along((0, 0, 0), (1, 0, 0), 0.0, 1.0) == (np.inf, -1)
+
+
+def test_skipping_far_shapes_changes_no_ray_and_no_step():
+    # ray_cast skips shapes whose outer ball no ray reaches within range, and
+    # min_distance_along those whose lower bound exceeds another's upper bound: a field
+    # of 40 shapes, most far from any origin, gives what each shape alone gives
+    rng = np.random.default_rng(21)
+    shapes = []
+    for _ in range(40):
+        kind = rng.choice(["box", "cylinder", "sphere"])
+        center = rng.uniform(-300.0, 300.0, size=3)
+        velocity = rng.normal(size=3) * rng.uniform(0.0, 2.0)
+        size = rng.uniform(2.0, 40.0, size=3)
+        if kind == "box":
+            shapes.append(Box(center=center, size=size, velocity=velocity))
+        elif kind == "cylinder":
+            shapes.append(
+                Cylinder(center=center, radius=size[0], height=size[1], velocity=velocity)
+            )
+        else:
+            shapes.append(Sphere(center=center, radius=size[0], velocity=velocity))
+    world = World(tuple(shapes))
+    skipped_rays = skipped_steps = 0
+    for trial in range(60):
+        o = rng.uniform(-300.0, 300.0, size=3)
+        if trial % 4 == 0:  # inside a shape's outer ball
+            o = shapes[trial % 40].center + rng.normal(size=3)
+        t, max_range = rng.uniform(0.0, 20.0), rng.uniform(10.0, 200.0)
+        dirs = random_units(rng, 200)
+        dist, idx = world.ray_cast(o, dirs, t, max_range)
+        each = np.stack([s.ray_distance(o, dirs, t) for s in shapes])
+        best = each.min(axis=0)
+        miss = ~(best <= max_range)
+        np.testing.assert_array_equal(dist, np.where(miss, np.inf, best))
+        np.testing.assert_array_equal(idx, np.where(miss, -1, each.argmin(axis=0)))
+        skipped_rays += int((np.sqrt(((np.stack([s.center_at(t) for s in shapes]) - o) ** 2).sum(1))
+                             > max_range + 60.0).sum())  # fmt: skip
+        b = o + rng.normal(size=3) * 8.0
+        got, index = world.min_distance_along(o, b, t, t + 1.0)
+        alone = [s.min_distance_along(o, b, t, t + 1.0) for s in shapes]
+        assert got == pytest.approx(min(alone), abs=1e-12)
+        assert index == int(np.argmin(alone))
+        skipped_steps += sum(a > got + 50.0 for a in alone)
+    assert skipped_rays > 1000 and skipped_steps > 1000  # far shapes were in the trials

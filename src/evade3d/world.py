@@ -21,7 +21,7 @@ roots of a quartic) and the distance is evaluated at each of them.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -35,6 +35,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 _UNIT_TOL = 1e-6  # accepted deviation of a ray direction's norm from 1
+_CULL_MARGIN = 1e-6  # m added to the bounds that skip shapes and rays, over rounding
 
 
 # ---------------------------------------------------------------------------
@@ -336,6 +337,11 @@ class _Moving:
     def _params(self) -> tuple[FloatArray, ...]:
         raise NotImplementedError
 
+    def _radii(self) -> tuple[float, float]:
+        """(outer, inner) m: the shape lies in the ball of ``outer`` about its centre and
+        holds the ball of ``inner``."""
+        raise NotImplementedError
+
     def _sdf(self, rel: FloatArray) -> FloatArray:
         raise NotImplementedError
 
@@ -459,6 +465,9 @@ class Box(_Moving):
     def _params(self) -> tuple[FloatArray, ...]:
         return (self.half_size,)
 
+    def _radii(self) -> tuple[float, float]:
+        return float(np.linalg.norm(self.half_size)), float(self.half_size.min())
+
     def _sdf(self, rel: FloatArray) -> FloatArray:
         return _box_sdf(rel, self.half_size)
 
@@ -508,6 +517,9 @@ class Cylinder(_Moving):
 
     def _params(self) -> tuple[FloatArray, ...]:
         return (np.float64(self.radius), np.float64(self.height / 2.0))
+
+    def _radii(self) -> tuple[float, float]:
+        return float(np.hypot(self.radius, self.height / 2.0)), min(self.radius, self.height / 2.0)
 
     def _sdf(self, rel: FloatArray) -> FloatArray:
         return _cylinder_sdf(rel, self.radius, self.height / 2.0)
@@ -565,6 +577,9 @@ class Sphere(_Moving):
     def _params(self) -> tuple[FloatArray, ...]:
         return (np.float64(self.radius),)
 
+    def _radii(self) -> tuple[float, float]:
+        return self.radius, self.radius
+
     def _sdf(self, rel: FloatArray) -> FloatArray:
         return _sphere_sdf(rel, self.radius)
 
@@ -608,6 +623,8 @@ class _Group:
     centers: FloatArray  # (k, 3)
     velocities: FloatArray  # (k, 3)
     params: tuple[FloatArray, ...]  # each (k, ...)
+    outer: FloatArray  # (k,) m, radius of a ball about the centre holding the shape
+    inner: FloatArray  # (k,) m, radius of a ball about the centre inside the shape
 
 
 @dataclass(frozen=True, eq=False)
@@ -622,6 +639,7 @@ class World:
 
     obstacles: tuple[Obstacle, ...] = ()
     _groups: tuple[_Group, ...] = field(init=False, repr=False)
+    _outer: FloatArray = field(init=False, repr=False)  # (k,) m, see _Group.outer
 
     def __post_init__(self) -> None:
         obstacles = tuple(self.obstacles)
@@ -643,9 +661,12 @@ class World:
                     centers=np.stack([o.center for o in members]),
                     velocities=np.stack([o.velocity for o in members]),
                     params=params,
+                    outer=np.array([o._radii()[0] for o in members]),
+                    inner=np.array([o._radii()[1] for o in members]),
                 )
             )
         object.__setattr__(self, "_groups", tuple(groups))
+        object.__setattr__(self, "_outer", np.array([o._radii()[0] for o in obstacles]))
 
     @classmethod
     def from_configs(cls, configs: Iterable[ObstacleConfig]) -> World:
@@ -705,11 +726,30 @@ class World:
         t, max_range = _finite(t, "t"), _positive(max_range, "max_range")
         if not self.obstacles:
             return np.full(d.shape[0], np.inf), np.full(d.shape[0], -1, np.int64)
-        dist = np.stack([o._ray(origin, d, t) for o in self.obstacles])  # (k, m)
+        dist = np.full((len(self.obstacles), d.shape[0]), np.inf)  # (k, m)
+        for k in self._in_reach(origin, d, t, max_range):
+            dist[k] = self.obstacles[k]._ray(origin, d, t)
         index = np.argmin(dist, axis=0).astype(np.int64)
         best = np.take_along_axis(dist, index[None], axis=0)[0]
         miss = ~(best <= max_range)
         return np.where(miss, np.inf, best), np.where(miss, -1, index)
+
+    def _in_reach(
+        self, origin: FloatArray, d: FloatArray, t: float, max_range: float
+    ) -> Iterator[int]:
+        """The obstacles some ray can meet within max_range: its outer ball holds the
+        origin, or lies within max_range and some ray passes through it. The others give
+        inf or a hit beyond max_range, so skipping them changes no result."""
+        for k, obs in enumerate(self.obstacles):
+            w = obs.center + obs.velocity * t - origin
+            ww = float(w @ w)
+            reach = self._outer[k] + _CULL_MARGIN
+            if ww <= reach * reach:
+                yield k
+            elif np.sqrt(ww) - reach <= max_range:
+                along = d @ w
+                if ((along > 0.0) & (ww - along * along <= reach * reach)).any():
+                    yield k
 
     def min_distance_along(
         self, a: ArrayLike, b: ArrayLike, t0: float, t1: float
@@ -739,11 +779,21 @@ class World:
         t0, t1 = _finite(t0, "t0"), _finite(t1, "t1")
         if not self._groups:
             return np.inf, -1
+        moved = [_relative_segment(a, b, t0, t1, g.centers, g.velocities) for g in self._groups]
+        # |p| − inner bounds each shape's distance at s = 0 above, |p| − |d| − outer its
+        # distance along the whole segment below: shapes whose lower bound exceeds the
+        # least upper bound cannot attain the minimum and are not evaluated
+        start = [_norm(p) for p, _ in moved]
+        upper = min(float((r - g.inner).min()) for r, g in zip(start, self._groups, strict=True))
         values, index = [], []
-        for g in self._groups:
-            p, d = _relative_segment(a, b, t0, t1, g.centers, g.velocities)
-            values.append(g.kernel(p, d, *g.params))
-            index.append(g.index)
+        for g, (p, d), r in zip(self._groups, moved, start, strict=True):
+            near = r - _norm(d) - g.outer <= upper + _CULL_MARGIN
+            if near.all():
+                values.append(g.kernel(p, d, *g.params))
+                index.append(g.index)
+            elif near.any():
+                values.append(g.kernel(p[near], d[near], *(x[near] for x in g.params)))
+                index.append(g.index[near])
         vals = np.concatenate(values)
         best = int(np.argmin(vals))
         return float(vals[best]), int(np.concatenate(index)[best])
