@@ -8,7 +8,9 @@ from evade3d.control.controller import Evader
 from evade3d.control.cost_search import (
     CostSearch,
     CostWeights,
+    _among_first_two,
     _lowest,
+    conflict_term,
     conflict_times,
     first_two,
     near_term_intrusion,
@@ -160,6 +162,65 @@ def test_first_two_are_lexsorts_first_two():
         want = (order[0], order[1] if n > 1 else order[0])
         assert first_two(tuple(keys)) == want
         assert first_two(tuple(keys), compiled=True) == want
+
+
+def test_keys_narrowed_to_the_first_two_rank_as_every_row():
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        n = int(rng.integers(1, 14))
+        keys = [rng.random(n) < 0.3]
+        for _ in range(int(rng.integers(1, 5))):
+            k = rng.integers(-2, 3, size=n).astype(float)  # ties
+            k[rng.random(n) < 0.2] = np.nan
+            keys.append(k)
+        rows, narrowed = np.arange(n), []
+        for key in keys:  # as CostSearch._rank_unsafe computes them, key after key
+            narrowed.append(key[rows])
+            kept = _among_first_two(tuple(narrowed), compiled=bool(len(rows) % 2))
+            rows, narrowed = rows[kept], [k[kept] for k in narrowed]
+        best, runner = first_two(tuple(narrowed))
+        assert (rows[best], rows[runner]) == first_two(tuple(keys))
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_conflict_term_is_that_of_conflict_times_exactly(compiled):
+    rng = np.random.default_rng(12)
+    for trial in range(200):
+        n = int(rng.integers(0, 80))
+        pts = Q + rng.uniform(-120, 120, size=(n, 3))
+        vo = rng.normal(size=(n, 3)) * rng.uniform(0, 3) * (trial % 3 > 0)  # some static
+        cands = rng.normal(size=(int(rng.integers(1, 40)), 3)) * 6
+        cands[0] = vo[0] if n else cands[0]  # a candidate moving with a point: w = 0
+        radii = rng.uniform(3, 12, size=n)
+        want = conflict_times(Q, cands, pts, vo, radii, 80.0, 3.0, compiled=compiled)
+        for term, expected in zip(("ttc", "margin", "intrusion"), want, strict=True):
+            got = conflict_term(term, Q, cands, pts, vo, radii, 80.0, 3.0, compiled=compiled)
+            np.testing.assert_array_equal(got, expected, err_msg=term)
+
+
+@pytest.mark.parametrize("impl", ["fast", "compiled"])
+def test_the_fallback_ranks_as_when_every_row_is_scored(impl):
+    # with explain every candidate is scored before the ranking; without, each key only
+    # for the rows still among the first two: the same choice, the same runner-up
+    rng = np.random.default_rng(13)
+    cfg = CFG.model_copy(update={"implementation": impl})
+    fallbacks = 0
+    for _ in range(40):
+        n = int(rng.integers(20, 300))
+        d = rng.normal(size=(n, 3))
+        pts = Q + rng.uniform(8.0, 40.0, size=(n, 1)) * d / np.linalg.norm(d, axis=1)[:, None]
+        vo = rng.normal(size=(n, 3)) * rng.uniform(0, 2)
+        radii = rng.uniform(5, 12, size=n)
+        v = rng.normal(size=3) * 4
+        s = make_situation(Q, v, GOAL, pts, vo, radii, LIM, cfg, safety_radius=5.0)
+        lazy = CostSearch()(s)
+        full = CostSearch()(dataclasses.replace(s, explain=True))
+        np.testing.assert_array_equal(lazy.command, full.command)
+        assert lazy.branch == full.branch
+        for pick in ("chosen", "runner_up"):
+            assert lazy.details[pick] == full.details[pick]
+        fallbacks += lazy.branch == "fallback"
+    assert fallbacks >= 20  # the trials test the fallback's ranking
 
 
 def test_first_two_of_the_safe_rows_are_first_two():

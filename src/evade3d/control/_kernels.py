@@ -201,6 +201,58 @@ def intrusion(position, cands, points, velocities, radii, escape_time, out):
 
 
 @_jit
+def first_conflict(position, cands, points, velocities, radii, horizon, out):
+    """``conflict_times``'s ttc alone (the same arithmetic, so the same bits)."""
+    c0 = np.ascontiguousarray(cands[:, 0])
+    c1 = np.ascontiguousarray(cands[:, 1])
+    c2 = np.ascontiguousarray(cands[:, 2])
+    out[:] = np.inf
+    for j in range(points.shape[0]):
+        p0 = points[j, 0] - position[0]
+        p1 = points[j, 1] - position[1]
+        p2 = points[j, 2] - position[2]
+        v0, v1, v2 = velocities[j, 0], velocities[j, 1], velocities[j, 2]
+        pp = p0 * p0 + p1 * p1 + p2 * p2
+        r = radii[j]
+        r2 = r * r
+        outside = pp > r2
+        for i in range(c0.shape[0]):
+            w0 = c0[i] - v0
+            w1 = c1[i] - v1
+            w2 = c2[i] - v2
+            pw = p0 * w0 + p1 * w1 + p2 * w2
+            ww = w0 * w0 + w1 * w1 + w2 * w2
+            disc = pw * pw - ww * (pp - r2)
+            enter = (pw - np.sqrt(max(disc, 0.0))) / ww if ww > 0.0 else np.inf
+            hit = outside and disc >= 0.0 and pw > 0.0 and ww > 0.0 and enter <= horizon
+            out[i] = min(out[i], enter) if hit else out[i]
+
+
+@_jit
+def clearance_margin(position, cands, points, velocities, radii, horizon, out):
+    """``conflict_times``'s margin alone (the same arithmetic, so the same bits)."""
+    c0 = np.ascontiguousarray(cands[:, 0])
+    c1 = np.ascontiguousarray(cands[:, 1])
+    c2 = np.ascontiguousarray(cands[:, 2])
+    out[:] = np.inf
+    for j in range(points.shape[0]):
+        p0 = points[j, 0] - position[0]
+        p1 = points[j, 1] - position[1]
+        p2 = points[j, 2] - position[2]
+        v0, v1, v2 = velocities[j, 0], velocities[j, 1], velocities[j, 2]
+        pp = p0 * p0 + p1 * p1 + p2 * p2
+        r = radii[j]
+        for i in range(c0.shape[0]):
+            w0 = c0[i] - v0
+            w1 = c1[i] - v1
+            w2 = c2[i] - v2
+            pw = p0 * w0 + p1 * w1 + p2 * w2
+            ww = w0 * w0 + w1 * w1 + w2 * w2
+            free = pw / ww if ww > 0.0 else 0.0
+            out[i] = min(out[i], _distance_at(pp, pw, ww, free, horizon) - r)
+
+
+@_jit
 def cost_terms(
     vel, along_heading, along_goal, yaw_off, v_norm, max_speed, turn_scale,
     speed_scale, half_turn, colregs_on, last_turn, depth_on, z0, zd, depth_now, depth_scale,

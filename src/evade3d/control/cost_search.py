@@ -185,6 +185,39 @@ def conflict_times(
     return ttc, margin, intrusion
 
 
+_CONFLICT_TERMS = ("ttc", "margin", "intrusion")  # conflict_times' results, in order
+
+
+def conflict_term(
+    term: str,
+    position: FloatArray,
+    candidates: FloatArray,
+    points: FloatArray,
+    velocities: FloatArray,
+    radii: FloatArray,
+    horizon: float,
+    escape_time: float = 0.0,
+    compiled: bool = False,
+) -> FloatArray:
+    """One of ``conflict_times``' results (``term``: "ttc", "margin" or "intrusion"), the
+    same values; ``compiled``: from a kernel that computes that one alone."""
+    which = _CONFLICT_TERMS.index(term)
+    if not compiled or not len(points) or not len(candidates):
+        args = (position, candidates, points, velocities, radii, horizon, escape_time)
+        return conflict_times(*args, compiled=compiled)[which]
+    from evade3d.control import _kernels
+
+    kernel = (_kernels.first_conflict, _kernels.clearance_margin, _kernels.intrusion)[which]
+    out = np.empty(len(candidates))
+    kernel(
+        *(np.ascontiguousarray(a, dtype=float) for a in (position, candidates, points)),
+        *(np.ascontiguousarray(a, dtype=float) for a in (velocities, radii)),
+        float(escape_time if term == "intrusion" else horizon),
+        out,
+    )
+    return out
+
+
 def out_of_view(
     position: FloatArray,
     candidates: FloatArray,
@@ -343,6 +376,24 @@ def _first_two_safe(safe: np.ndarray, cost: FloatArray, compiled: bool) -> tuple
     return int(rows[best]), int(rows[runner])
 
 
+def _among_first_two(keys: tuple[np.ndarray, ...], compiled: bool = False) -> np.ndarray:
+    """Rows that can still come first or second when more keys follow: those tied on
+    ``keys`` (NaN with NaN) with the first or the second row by them. Any other row
+    ranks after both, whatever the keys after."""
+    best, runner = first_two(keys, compiled)
+    tied = np.ones(len(keys[0]), dtype=bool)
+    for key in keys:
+        k = key.astype(float, copy=False)
+        same = [k == k[i] if k[i] == k[i] else np.isnan(k) for i in (best, runner)]
+        tied &= same[0] | same[1]
+    return tied
+
+
+def _store(into: FloatArray, rows: np.ndarray, values: FloatArray) -> FloatArray:
+    into[rows] = values
+    return values
+
+
 def _first(keys: tuple[np.ndarray, ...], rows: np.ndarray) -> int:
     for key in keys:
         if len(rows) == 1:
@@ -440,34 +491,8 @@ class CostSearch:
         else:  # least intrusion in the next steps, then the most time, then the cost
             # without a safe candidate the ranking decides where the vehicle goes: every
             # candidate, against a four times finer cloud
-            reps = representatives(
-                s.points, s.point_velocities, s.point_radii, 4 * self.max_representatives
-            )
-            every = np.arange(n)
-            self._score(s, vel, every, reps, terms, cost, (ttc, margin, intrusion))
-            # first into the spheres of radius r itself: the widening for uncertain
-            # velocities must not outrank the surfaces the vehicle is about to touch
-            hard = representatives(
-                s.points,
-                s.point_velocities,
-                np.full(len(s.points), s.safety_radius),
-                4 * self.max_representatives,
-            )
-            hard_intrusion = near_term_intrusion(
-                s.position, vel, *hard, ESCAPE_STEPS * s.dt, compiled=compiled
-            )
-            t_rank = np.round(np.minimum(ttc, s.horizon), 6)
-            best, runner = first_two(
-                (
-                    ~wet,
-                    ~under,
-                    np.round(hard_intrusion, 3),
-                    np.round(intrusion, 3),
-                    -t_rank,
-                    -np.round(margin, 6),
-                    cost,
-                ),
-                compiled,
+            best, runner = self._rank_unsafe(
+                s, vel, (wet, under), terms, cost, (ttc, margin, intrusion)
             )
             branch = "fallback"
         side = int(terms["_side"][best])
@@ -520,6 +545,70 @@ class CostSearch:
             }
         count = 0 if safe[best] else int(s.checker.counts(vel[best : best + 1])[0])
         return Decision(vel[best], branch, count, n, details)
+
+    def _rank_unsafe(
+        self,
+        s: Situation,
+        vel: FloatArray,
+        surface: tuple[np.ndarray, np.ndarray],
+        terms: dict[str, FloatArray],
+        cost: FloatArray,
+        out: tuple[FloatArray, FloatArray, FloatArray],
+    ) -> tuple[int, int]:
+        """The first two candidates by: below the surface, clear of it (``surface`` =
+        wet, under), the intrusion into the spheres of radius r itself (the widening for
+        uncertain velocities must not outrank the surfaces the vehicle is about to
+        touch), then into the widened ones, the most time, the largest margin, J; all
+        against a four times finer cloud. Each key is computed only for the rows still
+        among the first two (ties kept) by the keys before it, so the result is that of
+        ``first_two`` over every row; with ``s.explain`` every row is scored. ``out`` =
+        (ttc, margin, intrusion), in place, for those rows."""
+        ttc, margin, intrusion = out
+        compiled = s.config.implementation == "compiled"
+        reps = representatives(
+            s.points, s.point_velocities, s.point_radii, 4 * self.max_representatives
+        )
+        hard = representatives(
+            s.points,
+            s.point_velocities,
+            np.full(len(s.points), s.safety_radius),
+            4 * self.max_representatives,
+        )
+        escape = ESCAPE_STEPS * s.dt
+
+        def conflict(term: str, r: np.ndarray) -> FloatArray:
+            return conflict_term(
+                term, s.position, vel[r], *reps, s.horizon, escape, compiled=compiled
+            )
+
+        def near(stand_ins: tuple[FloatArray, ...], r: np.ndarray) -> FloatArray:
+            return near_term_intrusion(s.position, vel[r], *stand_ins, escape, compiled=compiled)
+
+        def scored(r: np.ndarray) -> FloatArray:
+            self._cost(s, r, terms, margin, cost)
+            return cost[r]
+
+        wet, under = surface
+        stages = (
+            lambda r: ~wet[r],
+            lambda r: ~under[r],
+            lambda r: np.round(near(hard, r), 3),
+            lambda r: np.round(_store(intrusion, r, near(reps, r)), 3),
+            lambda r: -np.round(np.minimum(_store(ttc, r, conflict("ttc", r)), s.horizon), 6),
+            lambda r: -np.round(_store(margin, r, conflict("margin", r)), 6),
+            scored,
+        )
+        rows = np.arange(len(vel))
+        if s.explain:  # every row scored, for the figure
+            self._score(s, vel, rows, reps, terms, cost, out)
+        keys: list[np.ndarray] = []
+        for key in stages:
+            keys.append(key(rows))
+            if not s.explain:
+                kept = _among_first_two(tuple(keys), compiled)
+                rows, keys = rows[kept], [k[kept] for k in keys]
+        best, runner = first_two(tuple(keys), compiled)
+        return int(rows[best]), int(rows[runner])
 
     def _search(
         self,
@@ -600,6 +689,21 @@ class CostSearch:
             return out
         return sum(wk * terms[k] for k, wk in self._weighted if k != "clearance")
 
+    def _cost(
+        self,
+        s: Situation,
+        rows: np.ndarray,
+        terms: dict[str, FloatArray],
+        margin: FloatArray,
+        cost: FloatArray,
+    ) -> None:
+        """Clearance and J of the candidates ``rows`` from their ``margin``, in place."""
+        if len(s.points):
+            terms["clearance"][rows] = np.clip(1.0 - margin[rows] / s.point_radii.min(), 0, None)
+        else:
+            terms["clearance"][rows] = 0.0
+        cost[rows] = sum(wk * terms[k][rows] for k, wk in self._weighted)
+
     def _score(
         self,
         s: Situation,
@@ -634,11 +738,7 @@ class CostSearch:
             )
             return
         ttc[rows], margin[rows], intrusion[rows] = self._conflicts(s, vel[rows], reps)
-        if len(s.points):
-            terms["clearance"][rows] = np.clip(1.0 - margin[rows] / s.point_radii.min(), 0.0, None)
-        else:
-            terms["clearance"][rows] = 0.0
-        cost[rows] = sum(wk * terms[k][rows] for k, wk in self._weighted)
+        self._cost(s, rows, terms, margin, cost)
 
     @staticmethod
     def _moving(s: Situation) -> bool:
