@@ -314,8 +314,10 @@ def test_compiled_search_chooses_as_the_search_loop_in_episodes(kind, monkeypatc
         fused_search(self, s, vel, under, bound, reps, terms, out)
         rows = [first_two((~o[0], o[4])) for o in (out, loop_out)]
         assert rows[0] == rows[1]
-        for a, b in zip(out, loop_out, strict=True):
-            np.testing.assert_array_equal(a[list(rows[0])], b[list(rows[1])])
+        # safe, margin and cost (ttc and intrusion, which J does not need, are the
+        # caller's for the two chosen: test_compiled_search_chooses_as_the_search_loop)
+        for k in (0, 2, 4):
+            np.testing.assert_array_equal(out[k][list(rows[0])], loop_out[k][list(rows[1])])
         assert out[0].any() == loop_out[0].any()
         steps.append(rows[0])
 

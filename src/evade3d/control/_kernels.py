@@ -155,24 +155,50 @@ def score(
 ):  # fmt: skip
     """``CostSearch._score`` of the candidates ``rows`` with points: ``conflict_times``,
     then clearance and J as numpy computes them (the terms summed in J's order), in place."""
+    cands = _rows_of(vel, rows)
     m = rows.shape[0]
-    cands = np.empty((m, 3))
-    for a in range(m):
-        for k in range(3):
-            cands[a, k] = vel[rows[a], k]
     t = np.empty(m)
     d = np.empty(m)
     q = np.empty(m)
     conflict_times(position, cands, points, velocities, radii, horizon, escape_time, t, d, q)
-    clearance = terms[clearance_row]
     for a in range(m):
+        ttc[rows[a]], intrusion[rows[a]] = t[a], q[a]
+    _clearance_and_cost(rows, d, r_min, weights, terms, clearance_row, margin, cost)
+
+
+@_jit
+def score_margin(
+    position, vel, rows, points, velocities, radii, horizon, r_min, weights, terms,
+    clearance_row, margin, cost,
+):  # fmt: skip
+    """``score`` without ttc and intrusion, which J does not need (the same margin,
+    clearance and J)."""
+    d = np.empty(rows.shape[0])
+    clearance_margin(position, _rows_of(vel, rows), points, velocities, radii, horizon, d)
+    _clearance_and_cost(rows, d, r_min, weights, terms, clearance_row, margin, cost)
+
+
+@_inline
+def _rows_of(vel, rows):
+    cands = np.empty((rows.shape[0], 3))
+    for a in range(rows.shape[0]):
+        for k in range(3):
+            cands[a, k] = vel[rows[a], k]
+    return cands
+
+
+@_inline
+def _clearance_and_cost(rows, d, r_min, weights, terms, clearance_row, margin, cost):
+    """margin = d, clearance and J of ``rows``, in place (the terms summed in J's order)."""
+    clearance = terms[clearance_row]
+    for a in range(rows.shape[0]):
         i = rows[a]
-        ttc[i], margin[i], intrusion[i] = t[a], d[a], q[a]
+        margin[i] = d[a]
         clearance[i] = max(1.0 - d[a] / r_min, 0.0)
         cost[i] = 0.0
     for k in range(len(weights)):  # term by term: each candidate's sum in J's order
         term = terms[k]
-        for a in range(m):
+        for a in range(rows.shape[0]):
             cost[rows[a]] += weights[k] * term[rows[a]]
 
 
@@ -578,7 +604,8 @@ def buckets(bound, count):
 @_jit
 def search(
     bound, under, position, vel, tree, points, velocities, radii, horizon, escape_time,
-    r_min, weights, terms, clearance_row, num_buckets, safe, ttc, margin, intrusion, cost,
+    r_min, weights, terms, clearance_row, num_buckets, every_term, safe, ttc, margin,
+    intrusion, cost,
 ):  # fmt: skip
     """``CostSearch._search`` in one call, in another order: the candidates bucket by
     bucket of ``bound`` (``buckets``; one bucket checks every row); of a bucket, those
@@ -589,7 +616,9 @@ def search(
     the search stops at a bucket whose least bound does: such a row can be neither the
     best nor the runner-up (its cost is at least its bound). So ``safe``, ``ttc``,
     ``margin``, ``intrusion`` and ``cost`` are the loop's for every row that can be
-    either, and every row is checked when fewer than two are safe."""
+    either, and every row is checked when fewer than two are safe. Without
+    ``every_term`` the safe rows are scored by ``score_margin``: ttc and intrusion are
+    left as they were."""
     rows, starts, least_bound = buckets(bound, num_buckets)
     batch = np.empty(bound.shape[0], dtype=np.int64)
     counts = np.empty(bound.shape[0], dtype=np.int64)
@@ -612,10 +641,16 @@ def search(
             )  # fmt: skip
         ok = batch[:m][counts[:m] == 0]
         safe[ok] = True
-        score(
-            position, vel, ok, points, velocities, radii, horizon, escape_time, r_min, weights,
-            terms, clearance_row, ttc, margin, intrusion, cost,
-        )  # fmt: skip
+        if every_term:
+            score(
+                position, vel, ok, points, velocities, radii, horizon, escape_time, r_min,
+                weights, terms, clearance_row, ttc, margin, intrusion, cost,
+            )  # fmt: skip
+        else:
+            score_margin(
+                position, vel, ok, points, velocities, radii, horizon, r_min, weights, terms,
+                clearance_row, margin, cost,
+            )  # fmt: skip
         for row in ok:  # the two least costs found
             found += 1
             if cost[row] < least:

@@ -488,6 +488,9 @@ class CostSearch:
             if nothing_seen:  # the goal command first
                 best, runner = 0, best if best != 0 else runner
             branch = "goal" if safe[0] and best == 0 else "cost"
+            unset = [i for i in {best, runner} if np.isnan(ttc[i])]  # J needs the margin only
+            if unset and len(s.points):
+                ttc[unset], _, intrusion[unset] = self._conflicts(s, vel[unset], (pts, pvel, prad))
         else:  # least intrusion in the next steps, then the most time, then the cost
             # without a safe candidate the ranking decides where the vehicle goes: every
             # candidate, against a four times finer cloud
@@ -665,7 +668,7 @@ class CostSearch:
             s.checker.traversal(), *(np.ascontiguousarray(a, dtype=float) for a in reps),
             float(s.horizon), float(ESCAPE_STEPS * s.dt), float(s.point_radii.min()),
             self._weights, tuple(terms[k] for k, _ in self._weighted), self._clearance_row,
-            1 if s.explain else max(1, len(vel) // _BUCKET_ROWS), *out,
+            1 if s.explain else max(1, len(vel) // _BUCKET_ROWS), s.explain, *out,
         )  # fmt: skip
 
     @staticmethod
