@@ -488,7 +488,7 @@ class CostSearch:
             if nothing_seen:  # the goal command first
                 best, runner = 0, best if best != 0 else runner
             branch = "goal" if safe[0] and best == 0 else "cost"
-            unset = [i for i in {best, runner} if np.isnan(ttc[i])]  # J needs the margin only
+            unset = [i for i in dict.fromkeys((best, runner)) if np.isnan(ttc[i])]  # J: margin only
             if unset and len(s.points):
                 ttc[unset], _, intrusion[unset] = self._conflicts(s, vel[unset], (pts, pvel, prad))
         else:  # least intrusion in the next steps, then the most time, then the cost
