@@ -182,6 +182,20 @@ def test_keys_narrowed_to_the_first_two_rank_as_every_row():
         assert (rows[best], rows[runner]) == first_two(tuple(keys))
 
 
+def test_the_compiled_rows_among_the_first_two_are_numpys():
+    rng = np.random.default_rng(14)
+    for _ in range(2000):
+        n = int(rng.integers(1, 14))
+        keys = [rng.random(n) < 0.3]
+        for _ in range(int(rng.integers(0, 5))):
+            k = rng.integers(-2, 3, size=n).astype(float)  # ties
+            k[rng.random(n) < 0.2] = np.nan
+            k[k == 0] *= rng.choice([-1.0, 1.0], size=int((k == 0).sum()))  # -0.0 and 0.0
+            keys.append(k)
+        want = _among_first_two(tuple(keys))
+        np.testing.assert_array_equal(_among_first_two(tuple(keys), compiled=True), want)
+
+
 @pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
 def test_conflict_term_is_that_of_conflict_times_exactly(compiled):
     rng = np.random.default_rng(12)

@@ -228,7 +228,52 @@ def intrusion(position, cands, points, velocities, radii, escape_time, out):
 
 @_jit
 def first_conflict(position, cands, points, velocities, radii, horizon, out):
-    """``conflict_times``'s ttc alone (the same arithmetic, so the same bits)."""
+    """``conflict_times``'s ttc alone (the same arithmetic, so the same bits). A first
+    pass without roots or quotients finds the candidates that may enter a sphere at all
+    (``_may_enter``); only those are timed, the others keep inf."""
+    out[:] = np.inf
+    rows = np.flatnonzero(_may_enter(position, cands, points, velocities, radii))
+    if rows.shape[0] == 0:
+        return
+    timed = np.empty(rows.shape[0])
+    _entry_times(position, _rows_of(cands, rows), points, velocities, radii, horizon, timed)
+    for a in range(rows.shape[0]):
+        out[rows[a]] = timed[a]
+
+
+@_inline
+def _may_enter(position, cands, points, velocities, radii):
+    """(m,) bool: some point now outside its sphere has disc >= 0, pw > 0 and ww > 0
+    with the candidate (``_entry_times``' hit test but for the entry time)."""
+    c0 = np.ascontiguousarray(cands[:, 0])
+    c1 = np.ascontiguousarray(cands[:, 1])
+    c2 = np.ascontiguousarray(cands[:, 2])
+    out = np.zeros(c0.shape[0], dtype=np.bool_)
+    for j in range(points.shape[0]):
+        p0 = points[j, 0] - position[0]
+        p1 = points[j, 1] - position[1]
+        p2 = points[j, 2] - position[2]
+        v0, v1, v2 = velocities[j, 0], velocities[j, 1], velocities[j, 2]
+        pp = p0 * p0 + p1 * p1 + p2 * p2
+        r = radii[j]
+        r2 = r * r
+        if not pp > r2:  # inside: never enters
+            continue
+        for i in range(c0.shape[0]):
+            w0 = c0[i] - v0
+            w1 = c1[i] - v1
+            w2 = c2[i] - v2
+            pw = p0 * w0 + p1 * w1 + p2 * w2
+            ww = w0 * w0 + w1 * w1 + w2 * w2
+            disc = pw * pw - ww * (pp - r2)
+            out[i] |= (disc >= 0.0) & (pw > 0.0) & (ww > 0.0)
+    return out
+
+
+@_inline
+def _entry_times(position, cands, points, velocities, radii, horizon, out):
+    """ttc per candidate, the points outside their spheres only and no branch in the
+    inner loop (SIMD lanes; each candidate's minimum over the points in their order)."""
     c0 = np.ascontiguousarray(cands[:, 0])
     c1 = np.ascontiguousarray(cands[:, 1])
     c2 = np.ascontiguousarray(cands[:, 2])
@@ -241,7 +286,8 @@ def first_conflict(position, cands, points, velocities, radii, horizon, out):
         pp = p0 * p0 + p1 * p1 + p2 * p2
         r = radii[j]
         r2 = r * r
-        outside = pp > r2
+        if not pp > r2:  # inside: never enters
+            continue
         for i in range(c0.shape[0]):
             w0 = c0[i] - v0
             w1 = c1[i] - v1
@@ -250,7 +296,7 @@ def first_conflict(position, cands, points, velocities, radii, horizon, out):
             ww = w0 * w0 + w1 * w1 + w2 * w2
             disc = pw * pw - ww * (pp - r2)
             enter = (pw - np.sqrt(max(disc, 0.0))) / ww if ww > 0.0 else np.inf
-            hit = outside and disc >= 0.0 and pw > 0.0 and ww > 0.0 and enter <= horizon
+            hit = (disc >= 0.0) & (pw > 0.0) & (ww > 0.0) & (enter <= horizon)
             out[i] = min(out[i], enter) if hit else out[i]
 
 
@@ -375,6 +421,20 @@ def first_two(keys):
         elif runner < 0 or _row_before(keys, j, runner):
             runner = j
     return best, runner if runner >= 0 else best
+
+
+@_jit
+def among_first_two(keys):
+    """``cost_search._among_first_two`` of the rows of ``keys`` (k, n): (n,) bool, the
+    columns that on every row are tied (NaN with NaN) with the first or the second."""
+    best, runner = first_two(keys)
+    out = np.ones(keys.shape[1], dtype=np.bool_)
+    for r in range(keys.shape[0]):
+        x, y = keys[r, best], keys[r, runner]
+        for j in range(keys.shape[1]):
+            z = keys[r, j]
+            out[j] &= z == x or (z != z and x != x) or z == y or (z != z and y != y)
+    return out
 
 
 @_jit

@@ -379,7 +379,12 @@ def _first_two_safe(safe: np.ndarray, cost: FloatArray, compiled: bool) -> tuple
 def _among_first_two(keys: tuple[np.ndarray, ...], compiled: bool = False) -> np.ndarray:
     """Rows that can still come first or second when more keys follow: those tied on
     ``keys`` (NaN with NaN) with the first or the second row by them. Any other row
-    ranks after both, whatever the keys after."""
+    ranks after both, whatever the keys after. ``compiled``: the same in one numba
+    kernel (``_kernels.among_first_two``)."""
+    if compiled:
+        from evade3d.control import _kernels
+
+        return _kernels.among_first_two(np.vstack(keys).astype(float, copy=False))
     best, runner = first_two(keys, compiled)
     tied = np.ones(len(keys[0]), dtype=bool)
     for key in keys:
