@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from evade3d.config import ScenarioConfig, SphereConfig
+from evade3d.geometry import segment_point_distance
 from evade3d.results import read_trajectory, write_episode
-from evade3d.sim import process_noise, simulate
+from evade3d.sim import process_noise, reaches_goal, simulate
 
 
 def small_scenario(**kw) -> ScenarioConfig:
@@ -101,6 +102,19 @@ def test_timeout_when_goal_unreachable_in_time():
     ep = simulate(small_scenario(obstacles=[], max_time=5.0), seed=0)
     assert not ep.reached_goal and not ep.collided and ep.outcome == "timeout"
     assert ep.steps == 5
+
+
+def test_reaches_goal_decides_as_segment_point_distance():
+    rng = np.random.default_rng(3)
+    for trial in range(3000):
+        a = rng.uniform(-500, 500, size=3)
+        b = a + rng.normal(size=3) * rng.uniform(0, 15)
+        tol = float(rng.uniform(1, 20))
+        u = rng.normal(size=3)
+        g = a + rng.uniform(0, 1) * (b - a) + u / np.linalg.norm(u) * tol  # on the border
+        g = g + rng.normal(size=3) * 10.0 ** rng.uniform(-12, 2) * (trial % 4 > 0)
+        want = bool(segment_point_distance(a, b, g[None, :])[0] <= tol)
+        assert reaches_goal(a, b, g, tol) == want
 
 
 def test_process_noise_is_a_cube_of_side_np():

@@ -232,10 +232,18 @@ def transition(
     q_next = position + command * dt + process_noise(rng, params.process_noise)  # Eq. (28)
     clearance = params.world.min_distance_along(position, q_next, time, time + dt)[0]
     collided = bool(clearance < params.collision_radius)
-    reached = not collided and bool(
-        segment_point_distance(position, q_next, params.goal[None, :])[0] <= params.goal_tolerance
-    )
+    reached = not collided and reaches_goal(position, q_next, params.goal, params.goal_tolerance)
     return StepResult(q_next, clearance, collided, reached)
+
+
+def reaches_goal(a: FloatArray, b: FloatArray, goal: FloatArray, tolerance: float) -> bool:
+    """The segment from ``a`` to ``b`` (3,) m passes within ``tolerance`` m of ``goal``
+    (``segment_point_distance``). No point of it is nearer the goal than |g − a| − |b − a|:
+    beyond the tolerance by a margin far above rounding, the answer is no, without it."""
+    ga, ab = math.dist(goal.tolist(), a.tolist()), math.dist(a.tolist(), b.tolist())
+    if ga - ab > tolerance + 1e-6 * (ga + ab + tolerance) + 1e-9:
+        return False
+    return bool(segment_point_distance(a, b, goal[None, :])[0] <= tolerance)
 
 
 def simulate(scenario: ScenarioConfig, seed: int | None = None, explain: bool = False) -> Episode:
