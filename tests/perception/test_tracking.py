@@ -201,6 +201,33 @@ def test_points_that_leave_the_field_of_view_are_remembered_fail_safe():
     assert remembered[-1] == 0  # forgotten T seconds after last seen
 
 
+@pytest.mark.parametrize("static_memory", [6.0, 30.0])
+def test_a_static_track_is_remembered_for_the_static_memory_time(static_memory):
+    # fly at a static wall, then turn and fly away from it: behind the sonar, its points
+    # are remembered for track_static_memory_time (a static track's points do not drift),
+    # then forgotten; a moving track keeps track_memory_time (the sphere above: 6 s)
+    wall = [BoxConfig(shape="box", center=(70.0, 0.0, 10.0), size=(4.0, 60.0, 30.0))]
+    cfg = ControllerConfig(track_memory_time=6.0, track_static_memory_time=static_memory)
+    perc = TrackedPerception(cfg, R, SONAR)
+    world, sonar = World.from_configs(wall), Sonar(SONAR)
+    rng = np.random.default_rng(2)
+    last_seen, remembered, static = None, [], False
+    for k in range(50):
+        away = k >= 8
+        q = np.array([28.0 - 4.0 * (k - 8) if away else 4.0 * k, 0.0, 10.0])
+        psi = np.pi if away else 0.0
+        ping = sonar.ping(world, q, psi, 0.0, float(k), rng)
+        seen = perc.update(float(k), q, psi, 0.0, ping.points)
+        if ping.num_points:
+            last_seen = k
+        static |= any(tr.static() for tr in perc.tracker.tracks)
+        remembered.append(seen.details["remembered_points"])
+    assert static and last_seen == 7
+    assert remembered[last_seen + int(static_memory) - 1] > 0  # still remembered
+    assert remembered[last_seen + int(static_memory) + 1] == 0  # forgotten
+    assert perc.tracker.tracks == []  # and the track is dead
+
+
 VELOCITY_SCENARIOS = [
     "paper-2",
     "paper-3",

@@ -5,7 +5,8 @@ filter fed by registration against each track's model (``tracking``) → the poi
 non-collision check uses:
 
 * every point of the ping, with the velocity of its track;
-* short-term memory: points of the last ``track_memory_time`` seconds that are now
+* short-term memory: points of the last ``track_memory_time`` seconds
+  (``track_static_memory_time`` for a static track, ``tracking.Track.static``) that are now
   outside the sonar's field of view (``Sonar.in_field_of_view``), moved with their
   track's velocity to the ping time. Their radius also grows by
   min(2·σ_n, ``max_obstacle_speed``) × age, σ_n the velocity standard deviation along
@@ -125,6 +126,7 @@ class TrackedPerception:
                 max_speed=cfg.max_obstacle_speed,
                 accel_std=cfg.track_accel_std,
                 memory_time=cfg.track_memory_time,
+                static_memory_time=cfg.track_static_memory_time,
                 registration=cfg.track_registration,
                 lag_steps=cfg.icp_lag_steps,
                 noise=max(config.noise_std, 1e-3),
@@ -202,13 +204,14 @@ class TrackedPerception:
         cfg = self.config
         pts, vel, widen, rank = [], [], [], []
         for tr in self.tracker.tracks:
-            if time - tr.last_seen > cfg.track_memory_time:
+            memory = self.tracker.memory_time(tr)
+            if time - tr.last_seen > memory:
                 continue  # would die at this ping
             kf = copy.deepcopy(tr.kf)
             kf.predict(time - tr.time)
             for i, cloud in enumerate(reversed(tr.clouds)):
                 age = time - cloud.time
-                if age > cfg.track_memory_time:
+                if age > memory:
                     continue
                 world = cloud.points + kf.v * age
                 keep = np.ones(len(world), dtype=bool)
@@ -255,9 +258,9 @@ class TrackedPerception:
         """Points of past pings now out of the field of view, moved to ``time``; with
         their velocity, σ_n and the reach [m] added to the radius (module docstring).
         Newest track and cloud first (the voxel thinning keeps each voxel's first)."""
-        horizon = self.config.track_memory_time
+        memory = self.tracker.memory_time
         past = [
-            (tr, [c for c in reversed(tr.clouds) if c.time < time and time - c.time <= horizon])
+            (tr, [c for c in reversed(tr.clouds) if c.time < time and time - c.time <= memory(tr)])
             for tr in reversed(self.tracker.tracks)
         ]
         past = [(tr, clouds) for tr, clouds in past if clouds]

@@ -45,7 +45,12 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    ``point-to-plane`` or ``point-to-point``) and fuse it in its filter, unless its
    speed along an observed direction exceeds the known maximum obstacle speed by more
    than three of its standard deviations (then the fit is wrong);
-5. tracks not seen for ``memory_time`` die.
+5. tracks not seen for their memory time die: ``memory_time``, or
+   ``static_memory_time`` for a static track (``Track.static``: slower than
+   ``STATIC_SPEED`` along every direction, known to within 10 % of the prior). Its
+   clouds are kept as long, so a wall the vehicle turned away from is remembered
+   (measured, dense sonar's 50° view, 100 gap episodes: 60 s for static tracks took the
+   goal from 26 to 53 and collisions from 38 to 10; 30 s for every track, 48 and 21).
 
 Normals. Each stored cloud has a surface normal per point (the memory and the widening
 of ``tracked`` take the velocity uncertainty along it): the fitted primitive's where a
@@ -60,8 +65,8 @@ Dense clouds. A track stores at most ``MAX_TRACK_POINTS`` points of each ping (a
 pseudo-random subset, like a sparser sonar: the fits, the association cost and the
 memory see those; measured: a moving primitive on a few hundred points per ping is
 within the noise of one on all) and at most ``MAX_TRACK_CLOUDS`` clouds: the newest
-``MODEL_PINGS`` and older ones at least memory_time / (``MAX_TRACK_CLOUDS`` −
-``MODEL_PINGS``) apart (a 12 Hz sonar would otherwise hold 120 clouds per track).
+``MODEL_PINGS`` and older ones at least the track's memory time / (``MAX_TRACK_CLOUDS``
+− ``MODEL_PINGS``) apart (a 12 Hz sonar would otherwise hold 120 clouds per track).
 """
 
 from __future__ import annotations
@@ -102,6 +107,9 @@ from evade3d.perception.segmentation import (
 MODEL_PINGS = 6  # clouds of a track an estimate uses (the newest and five before)
 MAX_TRACK_POINTS = 256  # points of one ping a track stores, at most (module docstring)
 MAX_TRACK_CLOUDS = 24  # clouds a track stores, at most
+STATIC_UPDATES = 3  # estimates before a track can be found static
+STATIC_SPEED = 0.3  # m/s: a static track is slower than this
+STATIC_CONFIDENCE = 0.9  # and its velocity known to within 10 % of the prior std
 GATE_SIGMAS = 3.0
 MIN_OVERLAP = 6  # points in the part both pings could see, at least, to compare there
 BRUTE_FORCE_PAIRS = 65_536  # query × reference points up to which local normals' k-NN is
@@ -255,6 +263,15 @@ class Track:
         """(n, 3) the cloud's points moved on to ``time`` with the track's velocity."""
         return cloud.points + self.kf.v * (time - cloud.time)
 
+    def static(self) -> bool:
+        """At least ``STATIC_UPDATES`` estimates, slower than ``STATIC_SPEED`` and
+        ``confidence`` at least ``STATIC_CONFIDENCE``."""
+        return (
+            self.updates >= STATIC_UPDATES
+            and float(np.linalg.norm(self.velocity)) <= STATIC_SPEED
+            and self.confidence() >= STATIC_CONFIDENCE
+        )
+
     def confidence(self) -> float:
         """1 − (largest velocity std along the last fit's observable directions / prior
         std), in [0, 1]; 0 before any fit. Directions no fit observes are left out:
@@ -275,6 +292,7 @@ class TrackerConfig:
     registration: str  # "surface", "point-to-plane" or "point-to-point"
     lag_steps: int = 2  # k_d of the point-to-point estimator
     noise: float = 0.05  # m, sensor noise: floor of every residual scale
+    static_memory_time: float | None = None  # s, T of a static track (None: memory_time)
 
 
 def _joined(clusters: list[np.ndarray], rows: list[int]) -> np.ndarray:
@@ -395,7 +413,7 @@ class Tracker:
         cfg = self.config
         # unseen for longer than memory_time: dead before association (measured: a box's
         # track matched again 11 s after it was last seen, fitted across the gap)
-        self.tracks = [tr for tr in self.tracks if time - tr.last_seen <= cfg.memory_time]
+        self.tracks = [tr for tr in self.tracks if time - tr.last_seen <= self.memory_time(tr)]
         for tr in self.tracks:
             tr.kf.predict(time - tr.time)
             tr.time = time
@@ -433,7 +451,7 @@ class Tracker:
         survivors = [
             tr
             for c, tr in enumerate(self.tracks)
-            if c not in dup and time - tr.last_seen <= cfg.memory_time
+            if c not in dup and time - tr.last_seen <= self.memory_time(tr)
         ]
         for r, idx in enumerate(clusters):
             if r not in matched:
@@ -549,11 +567,19 @@ class Tracker:
         normals = local_normals(own, own if kept is idx else points[idx], sensor, radius)
         return Cloud(time, own, sensor, normals=normals, pose=pose, radius=radius)
 
+    def memory_time(self, tr: Track) -> float:
+        """T of this track: ``static_memory_time`` once it is static (``Track.static``),
+        else ``memory_time``."""
+        cfg = self.config
+        if cfg.static_memory_time is None or not tr.static():
+            return cfg.memory_time
+        return cfg.static_memory_time
+
     def _update(self, tr: Track, cloud: Cloud, ranges: FloatArray) -> None:
         cfg = self.config
         time, pts = cloud.time, cloud.points
         tr.clouds.append(cloud)
-        while time - tr.clouds[0].time > cfg.memory_time:
+        while time - tr.clouds[0].time > self.memory_time(tr):
             tr.clouds.popleft()
         if len(tr.clouds) > MAX_TRACK_CLOUDS:
             self._space_out(tr)
@@ -611,7 +637,7 @@ class Tracker:
     def _space_out(self, tr: Track) -> None:
         """Keep the newest ``MODEL_PINGS`` clouds and older ones evenly spaced in time."""
         clouds = list(tr.clouds)
-        spacing = self.config.memory_time / (MAX_TRACK_CLOUDS - MODEL_PINGS)
+        spacing = self.memory_time(tr) / (MAX_TRACK_CLOUDS - MODEL_PINGS)
         older, kept = clouds[:-MODEL_PINGS], []
         for cloud in older:
             if not kept or cloud.time - kept[-1].time >= spacing:
