@@ -197,6 +197,14 @@ def test_the_compiled_rows_among_the_first_two_are_numpys():
 
 
 @pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_a_row_tied_with_the_first_two_by_turns_is_dropped(compiled):
+    # first (0, 5), second (1, 0); (1, 5) ties the second on one key and the first on
+    # the other, but comes after both: only rows tied with one of them on every key stay
+    keys = (np.array([0.0, 1.0, 1.0, 1.0]), np.array([5.0, 0.0, 5.0, 0.0]))
+    np.testing.assert_array_equal(_among_first_two(keys, compiled), [True, True, False, True])
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
 def test_conflict_term_is_that_of_conflict_times_exactly(compiled):
     rng = np.random.default_rng(12)
     for trial in range(200):

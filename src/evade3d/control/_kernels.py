@@ -426,15 +426,18 @@ def first_two(keys):
 @_jit
 def among_first_two(keys):
     """``cost_search._among_first_two`` of the rows of ``keys`` (k, n): (n,) bool, the
-    columns that on every row are tied (NaN with NaN) with the first or the second."""
+    columns tied (NaN with NaN) on every row with the first, or on every row with the
+    second."""
     best, runner = first_two(keys)
-    out = np.ones(keys.shape[1], dtype=np.bool_)
+    with_best = np.ones(keys.shape[1], dtype=np.bool_)
+    with_runner = np.ones(keys.shape[1], dtype=np.bool_)
     for r in range(keys.shape[0]):
         x, y = keys[r, best], keys[r, runner]
         for j in range(keys.shape[1]):
             z = keys[r, j]
-            out[j] &= z == x or (z != z and x != x) or z == y or (z != z and y != y)
-    return out
+            with_best[j] &= z == x or (z != z and x != x)
+            with_runner[j] &= z == y or (z != z and y != y)
+    return with_best | with_runner
 
 
 @_jit

@@ -386,12 +386,12 @@ def _among_first_two(keys: tuple[np.ndarray, ...], compiled: bool = False) -> np
 
         return _kernels.among_first_two(np.vstack(keys).astype(float, copy=False))
     best, runner = first_two(keys, compiled)
-    tied = np.ones(len(keys[0]), dtype=bool)
+    with_best, with_runner = np.ones(len(keys[0]), dtype=bool), np.ones(len(keys[0]), dtype=bool)
     for key in keys:
         k = key.astype(float, copy=False)
-        same = [k == k[i] if k[i] == k[i] else np.isnan(k) for i in (best, runner)]
-        tied &= same[0] | same[1]
-    return tied
+        for tied, i in ((with_best, best), (with_runner, runner)):
+            tied &= k == k[i] if k[i] == k[i] else np.isnan(k)
+    return with_best | with_runner
 
 
 def _store(into: FloatArray, rows: np.ndarray, values: FloatArray) -> FloatArray:
