@@ -87,7 +87,11 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
     ),
     "controller.track_registration": ("", "perception = tracked: how a track is registered"),
     "controller.track_memory_time": ("s", "T: points out of view are kept, unseen tracks live"),
-    "controller.track_static_memory_time": ("s", "T of a track found static (slower than 0.3 m/s)"),
+    "controller.track_static_memory_time": (
+        "s",
+        "T of a static track (slower than 0.3 m/s, velocity known to 10 % of the prior), "
+        "while it stays so",
+    ),
     "controller.track_accel_std": ("m/s²", "process noise of the constant-velocity filter"),
     "controller.track_widen_time": ("s", "each point's radius grows by min(2σ_v·this, r)"),
 }

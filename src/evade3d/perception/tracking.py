@@ -46,11 +46,14 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    speed along an observed direction exceeds the known maximum obstacle speed by more
    than three of its standard deviations (then the fit is wrong);
 5. tracks not seen for their memory time die: ``memory_time``, or
-   ``static_memory_time`` for a static track (``Track.static``: slower than
-   ``STATIC_SPEED`` along every direction, known to within 10 % of the prior). Its
-   clouds are kept as long, so a wall the vehicle turned away from is remembered
-   (measured, dense sonar's 50° view, 100 gap episodes: 60 s for static tracks took the
-   goal from 26 to 53 and collisions from 38 to 10; 30 s for every track, 48 and 21).
+   ``static_memory_time`` for a static track (``Track.static``: speed below
+   ``STATIC_SPEED``, velocity known to within 10 % of the prior std). Its clouds are
+   kept as long, so a wall the vehicle turned away from is remembered (measured, dense
+   sonar's 50° view, 100 gap episodes: 60 s for static tracks took the goal from 26 to
+   53 and collisions from 38 to 10; 30 s for every track, 48 and 21). The filter's
+   process noise widens an unseen track's velocity, so a track stops being static, and
+   dies, before ``static_memory_time`` if its velocity was not known well: a wall seen
+   in 8 pings is remembered 36 s of 60 (tests/perception/test_tracking.py).
 
 Normals. Each stored cloud has a surface normal per point (the memory and the widening
 of ``tracked`` take the velocity uncertainty along it): the fitted primitive's where a
@@ -264,8 +267,8 @@ class Track:
         return cloud.points + self.kf.v * (time - cloud.time)
 
     def static(self) -> bool:
-        """At least ``STATIC_UPDATES`` estimates, slower than ``STATIC_SPEED`` and
-        ``confidence`` at least ``STATIC_CONFIDENCE``."""
+        """At least ``STATIC_UPDATES`` estimates, speed at most ``STATIC_SPEED`` and
+        ``confidence`` at least ``STATIC_CONFIDENCE`` (which falls while it is unseen)."""
         return (
             self.updates >= STATIC_UPDATES
             and float(np.linalg.norm(self.velocity)) <= STATIC_SPEED
