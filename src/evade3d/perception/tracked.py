@@ -258,11 +258,11 @@ class TrackedPerception:
         """Points of past pings now out of the field of view, moved to ``time``; with
         their velocity, σ_n and the reach [m] added to the radius (module docstring).
         Newest track and cloud first (the voxel thinning keeps each voxel's first)."""
-        memory = self.tracker.memory_time
-        past = [
-            (tr, [c for c in reversed(tr.clouds) if c.time < time and time - c.time <= memory(tr)])
-            for tr in reversed(self.tracker.tracks)
-        ]
+        past = []
+        for tr in reversed(self.tracker.tracks):
+            limit = self.tracker.memory_time(tr)  # once per track: it asks Track.static
+            recent = [c for c in reversed(tr.clouds) if c.time < time and time - c.time <= limit]
+            past.append((tr, recent))
         past = [(tr, clouds) for tr, clouds in past if clouds]
         none = np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0)
         if not past:

@@ -582,7 +582,8 @@ class Tracker:
         cfg = self.config
         time, pts = cloud.time, cloud.points
         tr.clouds.append(cloud)
-        while time - tr.clouds[0].time > self.memory_time(tr):
+        memory = self.memory_time(tr)
+        while time - tr.clouds[0].time > memory:
             tr.clouds.popleft()
         if len(tr.clouds) > MAX_TRACK_CLOUDS:
             self._space_out(tr)
