@@ -222,7 +222,7 @@ def test_conflict_term_is_that_of_conflict_times_exactly(compiled):
 
 @pytest.mark.parametrize("impl", ["fast", "compiled"])
 def test_the_fallback_ranks_as_when_every_row_is_scored(impl):
-    # with explain every candidate is scored before the ranking; without, each key only
+    # with explain every key is computed for every candidate; without, each key only
     # for the rows still among the first two: the same choice, the same runner-up
     rng = np.random.default_rng(13)
     cfg = CFG.model_copy(update={"implementation": impl})

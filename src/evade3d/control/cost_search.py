@@ -569,8 +569,8 @@ class CostSearch:
         touch), then into the widened ones, the most time, the largest margin, J; all
         against a four times finer cloud. Each key is computed only for the rows still
         among the first two (ties kept) by the keys before it, so the result is that of
-        ``first_two`` over every row; with ``s.explain`` every row is scored. ``out`` =
-        (ttc, margin, intrusion), in place, for those rows."""
+        ``first_two`` over every row; with ``s.explain`` every row keeps every key.
+        ``out`` = (ttc, margin, intrusion), in place, for those rows."""
         ttc, margin, intrusion = out
         compiled = s.config.implementation == "compiled"
         reps = representatives(
@@ -607,12 +607,10 @@ class CostSearch:
             scored,
         )
         rows = np.arange(len(vel))
-        if s.explain:  # every row scored, for the figure
-            self._score(s, vel, rows, reps, terms, cost, out)
         keys: list[np.ndarray] = []
         for key in stages:
             keys.append(key(rows))
-            if not s.explain:
+            if not s.explain:  # with it, every key of every row: the figure shows them
                 kept = _among_first_two(tuple(keys), compiled)
                 rows, keys = rows[kept], [k[kept] for k in keys]
         best, runner = first_two(tuple(keys), compiled)
