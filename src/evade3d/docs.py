@@ -94,6 +94,11 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
     ),
     "controller.track_accel_std": ("m/s²", "process noise of the constant-velocity filter"),
     "controller.track_widen_time": ("s", "each point's radius grows by min(2σ_v·this, r)"),
+    "controller.track_outline": (
+        "",
+        "on a track's outline σ_v is also taken along the outline's outward direction "
+        "(motion along a face, which its fits cannot observe)",
+    ),
 }
 for _shape in ("box", "cylinder", "sphere"):
     FIELD_DOCS[f"obstacles.{_shape}.shape"] = ("", "the shape")

@@ -11,7 +11,9 @@ connected components of an edge list by union–find, numbered by first appearan
 ``scipy.sparse.csgraph.connected_components`` and a renumbering give), ``graph_components``
 those of the dense clouds' k-NN graph (``segmentation._dense_clusters``), whose voxels
 ``coarsest_cells`` finds (``key_groups`` groups int64 keys by hashing); ``in_view`` is the
-field-of-view test of ``tracked.FieldOfView``.
+field-of-view test of ``tracked.FieldOfView``, ``deep_in_view`` the same by a margin;
+``outline_steps`` the outline of ``outline.outline_directions`` (``hull_outline`` its
+convex hull).
 
 Tracking: ``nearest`` is a brute-force k-nearest-neighbour query, ``grid_nearest`` the
 same on a uniform grid (also the dense clusters' k-NN, with cKDTree's upper bound),
@@ -108,6 +110,28 @@ def in_view(body, max_range, half_h, half_v):
         if side == 0:
             side = 1 if abs(np.arctan2(-z, horiz)) <= half_v else -1
         out[r] = side > 0
+    return out
+
+
+@_jit
+def deep_in_view(body, max_range, half_h, half_v, reach):
+    """Which body-frame points (n, 3) are in view by at least ``reach`` (n,) m: their
+    range ``reach`` short of ``max_range``, their azimuth and elevation ``reach`` / range
+    inside the bounds [rad] (``outline``'s test of the view's border; not the sonar's
+    exact arithmetic, which ``in_view`` keeps)."""
+    out = np.empty(body.shape[0], dtype=np.bool_)
+    for r in range(body.shape[0]):
+        x, y, z = body[r, 0], body[r, 1], body[r, 2]
+        horiz = np.hypot(x, y)
+        length = np.hypot(horiz, z)
+        if not (length + reach[r] <= max_range and length > 0.0):
+            out[r] = False
+            continue
+        margin = reach[r] / length
+        out[r] = (
+            abs(np.arctan2(y, x)) + margin <= half_h
+            and abs(np.arctan2(-z, horiz)) + margin <= half_v
+        )
     return out
 
 
@@ -1370,6 +1394,124 @@ def ball_gauss_newton(q, tau, x, noise, iterations, huber_k, mad_to_sigma, max_c
     return _condition(H) <= max_condition, x, e, H
 
 
+@_jit
+def hull_outline(flat):
+    """``outline.outline_directions``' hull of (n, 2) points, n ≥ 3, by Andrew's monotone
+    chain (collinear points are not vertices): each point's distance to the nearest
+    edge's line, that edge's outward unit normal (n, 2), and the hull's area. All points
+    on one line: the two sides of that segment, every point at distance 0."""
+    n = flat.shape[0]
+    order = np.argsort(flat[:, 1], kind="mergesort")
+    order = order[np.argsort(flat[order, 0], kind="mergesort")]  # by x, then y
+    hull = np.empty(2 * n, dtype=np.int64)
+    m = 0
+    for half in range(2):
+        start = m
+        for t in range(n):
+            i = order[t] if half == 0 else order[n - 1 - t]
+            while m >= start + 2:
+                a, b = hull[m - 2], hull[m - 1]
+                cross = (flat[b, 0] - flat[a, 0]) * (flat[i, 1] - flat[a, 1]) - (
+                    flat[b, 1] - flat[a, 1]
+                ) * (flat[i, 0] - flat[a, 0])
+                if cross > 0.0:
+                    break
+                m -= 1
+            hull[m] = i
+            m += 1
+        m -= 1  # the last point of each half is the first of the other
+    vertices = hull[:m]
+    k = vertices.shape[0]
+    normals = np.zeros((max(k, 2), 2))
+    offsets = np.zeros(max(k, 2))
+    area = 0.0
+    edges = 0
+    for e in range(k):
+        a, b = vertices[e], vertices[(e + 1) % k]
+        dx, dy = flat[b, 0] - flat[a, 0], flat[b, 1] - flat[a, 1]
+        length = math.sqrt(dx * dx + dy * dy)
+        area += flat[a, 0] * flat[b, 1] - flat[b, 0] * flat[a, 1]
+        if length == 0.0:
+            continue
+        normals[edges, 0], normals[edges, 1] = dy / length, -dx / length  # counter-clockwise
+        offsets[edges] = normals[edges, 0] * flat[a, 0] + normals[edges, 1] * flat[a, 1]
+        edges += 1
+    distance = np.full(n, np.inf)
+    outward = np.zeros((n, 2))
+    for i in range(n):
+        for e in range(edges):
+            d = offsets[e] - (normals[e, 0] * flat[i, 0] + normals[e, 1] * flat[i, 1])
+            if d < distance[i]:
+                distance[i] = d
+                outward[i, 0], outward[i, 1] = normals[e, 0], normals[e, 1]
+        if distance[i] < 0.0:
+            distance[i] = 0.0
+    return distance, outward, 0.5 * abs(area)
+
+
+@_jit
+def outline_steps(points, sensor, ranges, ray_spacing, normals, fov_steps, thinned, min_tangent):
+    """``outline.outline_directions`` before its field-of-view test, n ≥ 2 points: the
+    unit outward directions along the surface (n, 3) (across the image plane where
+    ``normals`` has no rows or the surface is nearly normal to it), which points are on
+    the outline (n,), and the margin [m] by which each must be in view (n,)."""
+    n = points.shape[0]
+    directions = np.zeros((n, 3))
+    on = np.zeros(n, dtype=np.bool_)
+    reach = np.zeros(n)
+    centre = np.zeros(3)
+    for i in range(n):
+        for c in range(3):
+            centre[c] += points[i, c] / n
+    view = centre - sensor
+    length = math.sqrt(view[0] ** 2 + view[1] ** 2 + view[2] ** 2)
+    if not length > 0.0:
+        return directions, on, reach
+    x, y, z = view[0] / length, view[1] / length, view[2] / length
+    e1 = np.zeros(3)
+    if abs(z) < 0.9:
+        h = math.sqrt(x * x + y * y)
+        e1[0], e1[1] = y / h, -x / h
+    else:
+        h = math.sqrt(y * y + z * z)
+        e1[1], e1[2] = z / h, -y / h
+    e2 = np.array([y * e1[2] - z * e1[1], z * e1[0] - x * e1[2], x * e1[1] - y * e1[0]])
+    flat = np.empty((n, 2))
+    for i in range(n):
+        d0, d1, d2 = points[i, 0] - centre[0], points[i, 1] - centre[1], points[i, 2] - centre[2]
+        flat[i, 0] = d0 * e1[0] + d1 * e1[1] + d2 * e1[2]
+        flat[i, 1] = d0 * e2[0] + d1 * e2[1] + d2 * e2[2]
+    if n == 2:
+        sx, sy = flat[1, 0] - flat[0, 0], flat[1, 1] - flat[0, 1]
+        step = math.sqrt(sx * sx + sy * sy)
+        if not step > 0.0:
+            return directions, on, reach
+        distance = np.zeros(2)
+        outward = np.array([[-sx / step, -sy / step], [sx / step, sy / step]])
+        area = 0.0
+    else:
+        distance, outward, area = hull_outline(flat)
+    mean_spacing = math.sqrt(area / n)
+    has_normals = normals.shape[0] == n
+    for i in range(n):
+        beam = ray_spacing * ranges[i]
+        spacing = max(beam, mean_spacing)
+        if not distance[i] <= 0.5 * spacing:
+            continue
+        on[i] = True
+        a = outward[i, 0] * e1 + outward[i, 1] * e2  # across the image plane
+        d = a.copy()
+        if has_normals:
+            dot = a[0] * normals[i, 0] + a[1] * normals[i, 1] + a[2] * normals[i, 2]
+            t = a - dot * normals[i]
+            tl = math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2)
+            if tl > min_tangent:
+                d = t / tl
+        directions[i] = d
+        reach[i] = fov_steps * spacing if thinned else beam
+    return directions, on, reach
+
+
 def _warm_up() -> None:
     """Compile (or load from the cache) every kernel for the argument types the perception
     passes, now: segmentation imports this module at the first ping, registration's fits
@@ -1386,6 +1528,7 @@ def _warm_up() -> None:
     grid_pairs(i, i, np.full(16, -1, dtype=np.int64), np.array([1, 4], dtype=np.int64))
     beam_pairs(np.arange(4), 2, 2)
     in_view(p, 2.0, 1.0, 1.0)
+    deep_in_view(p, 2.0, 1.0, 1.0, np.ones(4))
     joined_pairs(p, np.ones(4), 1.5, 0.5, 1.0)
     beam_cells(p, 3.0, 3.0, 4, 4)
     unit_rows(p)
@@ -1430,6 +1573,9 @@ def _warm_up() -> None:
     words.setflags(write=False)  # as registration._stream's
     moving_faces(p, tau, (words, at), 0.2, 3, 2, plane_args)
     nearest_face(p, tau, np.eye(3), np.zeros((3, 2)), 2)
+    hull_outline(np.ascontiguousarray(p[:, :2]))
+    for nrm in (p, np.empty((0, 3))):
+        outline_steps(p, np.full(3, -5.0), np.ones(4), 0.1, nrm, 2.0, True, 0.1)
 
 
 _warm_up()

@@ -24,7 +24,10 @@ non-collision check uses:
   deviation along the point's surface normal. That is the stated assumption for low
   confidence: a newly born track (velocity prior σ = max_obstacle_speed / 2 along every
   direction) gets r doubled; a converged one (σ_n of a few cm/s) about r + 1 m. Motion
-  along a surface (σ large but tangent) does not widen.
+  along a surface (σ large but tangent) does not widen, except on the cloud's outline
+  (``outline``; ``track_outline``): there σ_n is the larger of the normal's and the
+  outward direction's, in view and in memory, as the obstacle reaches beyond its outline
+  by its motion along itself.
 
 The sensor model (beam spacing for the clustering distance, field of view for the
 memory) is the paper's sonar unless ``use_sonar`` gives another (the simulator does).
@@ -39,9 +42,10 @@ import numpy as np
 from evade3d.config import ControllerConfig, SonarConfig
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
+from evade3d.perception.kalman import VelocityKF
 from evade3d.perception.registration import row_norms, unit_rows
 from evade3d.perception.segmentation import BeamGrid, body_rotation, euclidean_clusters
-from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest, pieces
+from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest, pieces, thin
 from evade3d.sonar import Sonar
 
 WIDEN_SIGMAS = 2.0
@@ -66,6 +70,26 @@ def _normals_at(cloud: Cloud, points: FloatArray) -> FloatArray:
     if np.all(cloud.normals == cloud.normals[0]):  # one plane: every nearest has its normal
         return np.repeat(cloud.normals[:1], len(points), axis=0)
     return cloud.normals[nearest(cloud.points, points)[1]]
+
+
+def _ping_std(kf: VelocityKF, cloud: Cloud, points: FloatArray) -> FloatArray:
+    """``surface_std`` at this ping's points of a track (its newest ``cloud``): where the
+    cloud holds a subset of them (``tracking.thin``), the outline is that subset's."""
+    std = kf.std_along(_normals_at(cloud, points))
+    if cloud.outline is None:
+        return std
+    rows = thin(np.arange(len(points)))  # the stored points' rows (``Tracker._cloud``)
+    std[rows] = np.maximum(std[rows], kf.std_along(cloud.outline))
+    return std
+
+
+def surface_std(kf: VelocityKF, normals: FloatArray, outline: FloatArray | None) -> FloatArray:
+    """(n,) the velocity std [m/s] that moves each point: along its normal, and on the
+    outline also along its outward direction, the larger (``outline``)."""
+    std = kf.std_along(normals)
+    if outline is None:
+        return std
+    return np.maximum(std, kf.std_along(outline))
 
 
 def _first_per_voxel(points: FloatArray, voxel: float) -> np.ndarray:
@@ -93,15 +117,24 @@ class FieldOfView:
         self.compiled = compiled
 
     def __call__(
-        self, position: FloatArray, psi: float, theta: float, points: FloatArray
+        self,
+        position: FloatArray,
+        psi: float,
+        theta: float,
+        points: FloatArray,
+        reach: FloatArray | None = None,
     ) -> np.ndarray:
-        if not self.compiled:
+        """``reach`` (n,) m: in view by at least that margin (``_kernels.deep_in_view``)."""
+        if not self.compiled and reach is None:
             return self.sonar.in_field_of_view(position, psi, theta, points)
         from evade3d.perception import _kernels  # numba: imported on first use only
 
         cfg = self.sonar.config
         body = (points - position) @ body_rotation(psi, theta)
-        return _kernels.in_view(body, cfg.range, cfg.horizontal_fov / 2.0, cfg.vertical_fov / 2.0)
+        half_h, half_v = cfg.horizontal_fov / 2.0, cfg.vertical_fov / 2.0
+        if reach is not None:
+            return _kernels.deep_in_view(body, cfg.range, half_h, half_v, reach)
+        return _kernels.in_view(body, cfg.range, half_h, half_v)
 
 
 class TrackedPerception:
@@ -130,6 +163,7 @@ class TrackedPerception:
                 registration=cfg.track_registration,
                 lag_steps=cfg.icp_lag_steps,
                 noise=max(config.noise_std, 1e-3),
+                outline=cfg.track_outline,
             ),
             field_of_view=self.in_field_of_view,
         )
@@ -152,7 +186,7 @@ class TrackedPerception:
         updates = np.zeros(n, dtype=np.int64)
         for tr, idx in self.tracker.seen:  # every point is of one of them
             vel[idx] = tr.velocity
-            sigma[idx] = tr.kf.std_along(_normals_at(tr.clouds[-1], points[idx]))
+            sigma[idx] = _ping_std(tr.kf, tr.clouds[-1], points[idx])
             updates[idx] = tr.updates
         mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta, ids)
         all_pts = np.concatenate([points, mem_pts])
@@ -220,7 +254,8 @@ class TrackedPerception:
                 m = int(keep.sum())
                 if not m:
                     continue
-                sig_n = kf.std_along(cloud.surface_normals()[keep])
+                outline = None if cloud.outline is None else cloud.outline[keep]
+                sig_n = surface_std(kf, cloud.surface_normals()[keep], outline)
                 pts.append(world[keep])
                 rank.append(i)
                 vel.append(np.broadcast_to(kf.v, (m, 3)))
@@ -284,8 +319,14 @@ class TrackedPerception:
             return none
         sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
         normals = pieces(np.concatenate([c.surface_normals() for c in clouds]), sizes)
+        outlines = [None] * len(past)
+        if all(c.outline is not None for c in clouds):
+            outlines = pieces(np.concatenate([c.outline for c in clouds]), sizes)
         s_n = np.concatenate(
-            [tr.kf.std_along(n) for (tr, _), n in zip(past, normals, strict=True)]
+            [
+                surface_std(tr.kf, n, o)
+                for (tr, _), n, o in zip(past, normals, outlines, strict=True)
+            ]
         )[out]
         p, v, a = world[out], np.repeat(vel, counts, axis=0)[out], age[out]
         reach = np.minimum(WIDEN_SIGMAS * s_n, self.config.max_obstacle_speed) * a

@@ -86,6 +86,7 @@ from scipy.optimize import linear_sum_assignment
 
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.kalman import VelocityKF
+from evade3d.perception.outline import outline_directions
 from evade3d.perception.registration import (
     FIT_SIGMAS,
     FIT_SLACK,
@@ -120,9 +121,10 @@ BRUTE_FORCE_PAIRS = 65_536  # query × reference points up to which local normal
 GRID_PAIRS = 16_384  # query × reference points above which ``nearest`` uses the grid
 _NO_MATCH = 1e9
 
-FieldOfView = Callable[[FloatArray, float, float, FloatArray], np.ndarray]
-"""(position (3,), yaw, pitch, points (n, 3)) -> (n,) bool: which points the sonar
-could see from that pose, ignoring occlusion (``Sonar.in_field_of_view``)."""
+FieldOfView = Callable[..., np.ndarray]
+"""(position (3,), yaw, pitch, points (n, 3)[, reach (n,) m]) -> (n,) bool: which points
+the sonar could see from that pose, ignoring occlusion (``Sonar.in_field_of_view``); with
+``reach``, in view by at least that margin (``tracked.FieldOfView``, for the outline)."""
 
 
 def nearest(ref: FloatArray, query: FloatArray, k: int = 1) -> tuple[FloatArray, np.ndarray]:
@@ -219,7 +221,9 @@ class Cloud:
     ``normals`` (n, 3) from the velocity fit of that ping, else from the ping's own
     local geometry (``local_normals``), else the view directions;
     ``pose`` the sensor's (yaw, pitch) [rad] at that ping, when known; ``radius`` (n,) m
-    the joining distance of its points' neighbourhoods (``Tracker._cloud``)."""
+    the joining distance of its points' neighbourhoods (``Tracker._cloud``); ``outline``
+    (n, 3) the outward direction of the cloud's outline at its points on it, else 0
+    (``outline.outline_directions``), None when the tracker does not take it."""
 
     time: float
     points: FloatArray  # (n, 3)
@@ -227,6 +231,7 @@ class Cloud:
     normals: FloatArray | None = None
     pose: tuple[float, float] | None = None
     radius: FloatArray | None = None
+    outline: FloatArray | None = None
 
     def surface_normals(self) -> FloatArray:
         if self.normals is not None:
@@ -296,6 +301,7 @@ class TrackerConfig:
     lag_steps: int = 2  # k_d of the point-to-point estimator
     noise: float = 0.05  # m, sensor noise: floor of every residual scale
     static_memory_time: float | None = None  # s, T of a static track (None: memory_time)
+    outline: bool = True  # store each cloud's outline directions (``outline``)
 
 
 def _joined(clusters: list[np.ndarray], rows: list[int]) -> np.ndarray:
@@ -568,7 +574,15 @@ class Tracker:
         factor = CLUSTER_FACTOR * self.config.ray_spacing  # as cluster_distance multiplies
         radius = _kernels.joining_radius(ranges, kept, factor, CLUSTER_FLOOR, OBLIQUE_MAX)
         normals = local_normals(own, own if kept is idx else points[idx], sensor, radius)
-        return Cloud(time, own, sensor, normals=normals, pose=pose, radius=radius)
+        outline = None
+        if self.config.outline:
+            fov = self.field_of_view
+            in_view = None if fov is None or pose is None else functools.partial(fov, sensor, *pose)
+            spacing = self.config.ray_spacing
+            outline = outline_directions(
+                own, sensor, ranges[kept], spacing, normals, in_view, thinned=kept is not idx
+            )
+        return Cloud(time, own, sensor, normals=normals, pose=pose, radius=radius, outline=outline)
 
     def memory_time(self, tr: Track) -> float:
         """T of this track: ``static_memory_time`` once it is static (``Track.static``),

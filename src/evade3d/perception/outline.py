@@ -1,0 +1,79 @@
+"""The outline of one obstacle's cloud as the sonar sees it, for the aperture problem.
+
+A registration of a face observes its motion along its normal only: a box face seen
+head-on that moves along itself looks still (the fits leave that direction at the
+prior, ``kalman``). Inside the face that does not matter, as other points of the same
+face stand where a point moves to; at the face's outline it does: the obstacle reaches
+beyond it by the tangential motion × time. So a point on the outline takes, besides the
+velocity uncertainty along its normal, that along its outline's outward direction
+(``tracked``). Measured before (paper sonar, 1,000 episodes per moving class): 4 of the
+5 collisions were boxes crossing at 5.3–5.7 m/s seen on one face, remembered where that
+face was last seen, and flown into.
+
+In one numba call (``_kernels.outline_steps``), then the field of view's test.
+The outline: the convex hull (``_kernels.hull_outline``, a monotone chain) of the cloud
+projected on the image plane (normal to the view direction of its centroid); a point is
+on it within half a beam spacing at its range, or half the points' mean spacing over
+the hull (a thinned cloud). Its outward direction there is taken along the surface (the
+motion a fit cannot observe). Holes (the window of a wall) are not outline. Where the
+outline is the field of view's border or range, not the obstacle's, it has no
+direction (the obstacle is seen there at the next ping): at a point in view by less
+than a beam spacing, or ``FOV_STEPS`` mean spacings of a thinned cloud (its outermost
+points' gaps vary). Measured with a step outward instead (the point a spacing on,
+across the image plane or along the surface, out of view): a static face seen 55° off
+its normal with the dense sonar kept outline points where the range or a corner of the
+field of view cut the thinned cloud, remembered 5 s later with radii up to r + 49 m.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from evade3d.perception._validate import FloatArray
+
+MIN_TANGENT = 0.1  # |outward along the surface| below which the image plane's is kept
+FOV_STEPS = 2.0  # mean spacings of a thinned cloud in view, at least, off its border
+
+InView = Callable[[FloatArray, FloatArray], np.ndarray]
+"""(points (n, 3), reach (n,) m) -> (n,) bool: which the sonar could see from the
+cloud's pose by at least that margin (``tracked.FieldOfView``)."""
+
+
+def outline_directions(
+    points: FloatArray,
+    sensor: FloatArray,
+    ranges: FloatArray,
+    ray_spacing: float,
+    normals: FloatArray | None = None,
+    in_view: InView | None = None,
+    thinned: bool = False,
+) -> FloatArray:
+    """(n, 3): at each point of one obstacle's cloud on its outline, the unit outward
+    direction of the outline there (in the image plane); 0 elsewhere (module docstring).
+    ``ranges`` (n,) m from the sensor; ``ray_spacing`` rad, the sonar's Δα; ``in_view``
+    the field of view's test by a margin, at the cloud's pose; ``normals``
+    (n, 3) unit surface normals: the direction is then along the surface; ``thinned``:
+    the points are a subset of the cloud's beams (``tracking.thin``)."""
+    n = len(points)
+    out = np.zeros((n, 3))
+    if n < 2:
+        return out  # one beam: no outline to take a direction from
+    from evade3d.perception import _kernels  # numba: imported on first use only
+
+    directions, on_outline, reach = _kernels.outline_steps(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(sensor, dtype=np.float64),
+        np.ascontiguousarray(ranges, dtype=np.float64),
+        float(ray_spacing),
+        np.empty((0, 3)) if normals is None else np.ascontiguousarray(normals, dtype=np.float64),
+        FOV_STEPS,
+        bool(thinned),
+        MIN_TANGENT,
+    )
+    if in_view is not None and on_outline.any():
+        rows = np.flatnonzero(on_outline)
+        on_outline[rows] = in_view(points[rows], reach[rows])
+    out[on_outline] = directions[on_outline]
+    return out

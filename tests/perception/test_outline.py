@@ -1,0 +1,175 @@
+"""The outline of a cloud (``perception/outline.py``) and the widening it takes.
+
+A face that moves along itself is observed along its normal only; beyond its outline
+the obstacle reaches by that unobserved motion (the aperture problem).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from evade3d.config import BoxConfig, ControllerConfig, SonarConfig
+from evade3d.perception.outline import outline_directions
+from evade3d.perception.tracked import TrackedPerception
+from evade3d.sonar import Sonar
+from evade3d.world import World
+
+R = 10.0
+SENSOR = np.zeros(3)
+SPACING = np.deg2rad(2.0)  # rad, beam spacing: 1.75 m at 50 m
+
+
+def _face(rows: int, cols: int, hole: bool = False) -> np.ndarray:
+    """A grid of points 1.75 m apart on the face x = 50 m, centred on the view axis."""
+    y, z = np.meshgrid(np.arange(cols) - (cols - 1) / 2, np.arange(rows) - (rows - 1) / 2)
+    keep = np.ones(y.shape, dtype=bool)
+    if hole:
+        keep &= ~((np.abs(y) < 2) & (np.abs(z) < 2))
+    yz = np.column_stack([y[keep], z[keep]]) * 1.75
+    return np.column_stack([np.full(len(yz), 50.0), yz])
+
+
+def _outline(points, in_view=None):
+    ranges = np.linalg.norm(points - SENSOR, axis=1)
+    return outline_directions(points, SENSOR, ranges, SPACING, in_view=in_view)
+
+
+def test_a_face_seen_head_on_has_its_border_as_outline_pointing_outward():
+    points = _face(7, 9)
+    d = _outline(points)
+    on = np.linalg.norm(d, axis=1) > 0
+    y, z = points[:, 1], points[:, 2]
+    border = np.isclose(np.abs(y), np.abs(y).max()) | np.isclose(np.abs(z), np.abs(z).max())
+    np.testing.assert_array_equal(on, border)
+    np.testing.assert_allclose(np.linalg.norm(d[on], axis=1), 1.0)
+    np.testing.assert_allclose(d[:, 0], 0.0, atol=1e-12)  # in the image plane
+    assert np.all(np.einsum("ij,ij->i", d[on], points[on] - points.mean(axis=0)) > 0)
+    right = on & np.isclose(y, y.max()) & ~np.isclose(np.abs(z), np.abs(z).max())
+    np.testing.assert_allclose(d[right], [[0.0, 1.0, 0.0]] * int(right.sum()), atol=1e-9)
+
+
+def test_the_rim_of_a_hole_is_not_outline():
+    points = _face(9, 9, hole=True)
+    on = np.linalg.norm(_outline(points), axis=1) > 0
+    rim = (np.abs(points[:, 1]) < 4) & (np.abs(points[:, 2]) < 4)
+    assert rim.sum() >= 8 and not on[rim].any()
+    assert on.sum() == 32  # the outer border of a 9 x 9 grid
+
+
+def test_where_the_field_of_view_cuts_a_face_there_is_no_outline():
+    points = _face(7, 9)
+    # the view ends 0.1 m beyond the face's right column, closer than a beam (1.75 m)
+    d = _outline(points, in_view=lambda p, reach: p[:, 1] + reach < points[:, 1].max() + 0.1)
+    on = np.linalg.norm(d, axis=1) > 0
+    corner = np.isclose(np.abs(points[:, 2]), np.abs(points[:, 2]).max())  # also top, bottom
+    cut = np.isclose(points[:, 1], points[:, 1].max()) & ~corner
+    assert cut.sum() == 5 and not on[cut].any()
+    assert on[np.isclose(points[:, 1], points[:, 1].min())].all()
+
+
+@pytest.mark.parametrize("n", [0, 1])
+def test_one_beam_has_no_outline(n):
+    assert not _outline(_face(1, 1)[:n]).any()
+
+
+def test_two_points_are_each_other_s_outline():
+    points = _face(1, 2)
+    d = _outline(points)
+    np.testing.assert_allclose(d, [[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]], atol=1e-12)
+
+
+def test_a_column_of_beams_is_outline_all_along():
+    d = _outline(_face(5, 1))  # collinear: the hull of the joggled points is a sliver
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
+    np.testing.assert_allclose(d[:, 0], 0.0, atol=1e-12)
+
+
+DENSE = SonarConfig(
+    horizontal_fov_deg=50.0, vertical_fov_deg=50.0, horizontal_rays=128, vertical_rays=128
+)
+
+
+def _crossing_face(outline: bool, start_y: float, then: str = "look"):
+    """Six pings of a 30 x 20 m box face 58 m ahead moving along itself at 4 m/s: the
+    last ping's points and their widening (radius − r); ``then="away"``: and one more
+    ping looking away, ``"coast"``: one missed ping, each 2 s later (the remembered or
+    coasted points instead)."""
+    box = BoxConfig(
+        shape="box", center=(60.0, start_y, 50.0), size=(4.0, 30.0, 20.0), velocity=(0, 4, 0)
+    )
+    world, sonar = World.from_configs([box]), Sonar(DENSE)
+    perc = TrackedPerception(ControllerConfig(track_outline=outline), R, DENSE)
+    rng, q = np.random.default_rng(0), np.array([0.0, 0.0, 50.0])
+    for k in range(6):
+        ping = sonar.ping(world, q, 0.0, 0.0, float(k), rng)
+        out = perc.update(float(k), q, 0.0, 0.0, ping.points)
+    assert len(out.details["track_states"]) == 1
+    velocity, covariance, _ = out.details["track_states"][0]
+    assert abs(velocity[1]) < 0.5 and np.sqrt(covariance[1, 1]) > 2.0  # along: unobserved
+    if then == "away":
+        out = perc.update(7.0, q, np.pi, 0.0, np.empty((0, 3)))
+        return out.points, out.radii - R
+    if then == "coast":
+        out = perc.coast(7.0, q, 0.0, 0.0)
+        return out.points, out.radii - R
+    return ping.points, out.radii[: len(ping.points)] - R
+
+
+def test_a_face_moving_along_itself_is_widened_on_its_outline_only():
+    points, widening = _crossing_face(True, start_y=-16.0)  # in view: y from -11 to 19 m
+    y, z = points[:, 1], points[:, 2]
+    wide = widening > R / 2
+    leading, trailing = y > y.max() - 1.0, y < y.min() + 1.0
+    inside = (np.abs(y - y.mean()) < 10.0) & (np.abs(z - 50.0) < 7.0)
+    assert wide[leading].sum() >= 5 and wide[trailing].sum() >= 5
+    assert not wide[inside].any() and widening[inside].max() < 1.0
+    points, widening = _crossing_face(False, start_y=-16.0)
+    assert widening.max() < 1.0  # the normal's σ alone
+
+
+def test_a_face_cut_by_the_field_of_view_is_not_widened_at_the_cut():
+    points, widening = _crossing_face(True, start_y=-8.0)  # its leading edge beyond the view
+    y, z = points[:, 1], points[:, 2]
+    cut = (y > y.max() - 1.0) & (np.abs(z - 50.0) < 7.0)
+    assert cut.sum() > 50 and widening[cut].max() < 1.0
+    assert (widening[y < y.min() + 1.0] > R / 2).sum() >= 5  # the trailing edge is
+
+
+@pytest.mark.parametrize("then", ["away", "coast"])
+def test_remembered_and_coasted_points_grow_on_the_outline_only(then):
+    points, widening = _crossing_face(True, start_y=-16.0, then=then)
+    leading = points[:, 1] > points[:, 1].max() - 2.0
+    assert (widening[leading] > R + 5.0).sum() >= 3  # 2 s x min(2σ, 6 m/s) beyond r
+    same, without = _crossing_face(False, start_y=-16.0, then=then)
+    np.testing.assert_array_equal(same, points)
+    assert without.max() < 5.0  # σ along the normal, grown while unseen
+    assert np.all(widening >= without)
+    assert np.mean(widening > without + 1.0) < 0.5  # most points are not on an outline
+
+
+def test_the_hull_kernel_gives_scipy_s_hull():
+    from scipy.spatial import ConvexHull
+
+    from evade3d.perception import _kernels
+
+    rng = np.random.default_rng(7)
+    for trial in range(200):
+        n = int(rng.integers(3, 60))
+        flat = rng.normal(size=(n, 2)) * rng.uniform(0.1, 30.0, 2)
+        if trial % 4 == 0:  # a grid: many collinear points on the hull
+            flat = np.round(flat / 3.0) * 3.0 + 1e-3 * rng.normal(size=(n, 2)) * (trial % 8 == 0)
+        try:
+            hull = ConvexHull(flat)
+        except Exception:  # degenerate draw (all on a line or a point)
+            continue
+        gap = -(flat @ hull.equations[:, :2].T + hull.equations[:, 2])
+        distance, outward, area = _kernels.hull_outline(np.ascontiguousarray(flat))
+        np.testing.assert_allclose(distance, np.maximum(gap.min(axis=1), 0.0), atol=1e-9)
+        np.testing.assert_allclose(area, hull.volume, rtol=1e-9)
+        np.testing.assert_allclose(np.linalg.norm(outward, axis=1), 1.0)
+        facet = np.argmin(  # outward is the normal of a hull edge as near as the nearest
+            np.linalg.norm(outward[:, None, :] - hull.equations[None, :, :2], axis=2), axis=1
+        )
+        np.testing.assert_allclose(outward, hull.equations[facet, :2], atol=1e-9)
+        np.testing.assert_allclose(gap[np.arange(n), facet], gap.min(axis=1), atol=1e-9)
