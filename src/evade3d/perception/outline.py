@@ -6,9 +6,9 @@ prior, ``kalman``). Inside the face that does not matter, as other points of the
 face stand where a point moves to; at the face's outline it does: the obstacle reaches
 beyond it by the tangential motion × time. So a point on the outline takes, besides the
 velocity uncertainty along its normal, that along its outline's outward direction
-(``tracked``). Measured before (paper sonar, 1,000 episodes per moving class): 4 of the
-5 collisions were boxes crossing at 5.3–5.7 m/s seen on one face, remembered where that
-face was last seen, and flown into.
+(``tracked``). Measured (paper sonar, 1,000 episodes per moving class): 3 of the 5
+collisions before were boxes crossing at 5.3–5.6 m/s seen on one face, remembered where
+that face was last seen, and flown into; none collides with it (README, Results).
 
 In one numba call (``_kernels.outline_steps``), then the field of view's test.
 The outline: the convex hull (``_kernels.hull_outline``, a monotone chain) of the cloud

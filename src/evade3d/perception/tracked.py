@@ -27,7 +27,11 @@ non-collision check uses:
   along a surface (σ large but tangent) does not widen, except on the cloud's outline
   (``outline``; ``track_outline``): there σ_n is the larger of the normal's and the
   outward direction's, in view and in memory, as the obstacle reaches beyond its outline
-  by its motion along itself.
+  by its motion along itself. Static faces too, whose motion along themselves no fit
+  observes either: measured, paper-1 seed 0 found no safe candidate at 25 of its 44
+  steps (the tunnel's mouth widened to 2r; none without the outline) and reached the
+  goal; leaving static tracks (``Track.static``) out did worse with the dense sonar
+  (100 gap episodes: 21 collisions against 3 with them, 10 without any outline).
 
 The sensor model (beam spacing for the clustering distance, field of view for the
 memory) is the paper's sonar unless ``use_sonar`` gives another (the simulator does).
