@@ -51,7 +51,8 @@ def outline_directions(
     thinned: bool = False,
 ) -> FloatArray:
     """(n, 3): at each point of one obstacle's cloud on its outline, the unit outward
-    direction of the outline there (in the image plane); 0 elsewhere (module docstring).
+    direction of the outline there (along the surface with ``normals``, else in the image
+    plane); 0 elsewhere (module docstring).
     ``ranges`` (n,) m from the sensor; ``ray_spacing`` rad, the sonar's Δα; ``in_view``
     the field of view's test by a margin, at the cloud's pose; ``normals``
     (n, 3) unit surface normals: the direction is then along the surface; ``thinned``:

@@ -210,7 +210,9 @@ class TrackedPerception:
             "max_widening": float(widen.max()) if len(widen) else 0.0,
             "assumption": (
                 "points of low-confidence tracks: radius r + min(2σ_n·"
-                f"{self.config.track_widen_time:g} s, r); velocity = track estimate; "
+                f"{self.config.track_widen_time:g} s, r), σ_n along the normal"
+                f"{', or along the outline where larger' if self.config.track_outline else ''}; "
+                "velocity = track estimate; "
                 "remembered points: radius + min(2σ_n, "
                 f"{self.config.max_obstacle_speed:g} m/s) × age; a track without estimate "
                 "is not moved"
