@@ -114,7 +114,8 @@ class FieldOfView:
     each pose computed once (``body_rotation``), the angles in one numba call
     (``_kernels.in_view``: the sonar's arithmetic where an angle is within 1e-9 of its
     bound, a comparison of cosines elsewhere, the same booleans; measured: 30 against 13
-    us for 600 points); ``compiled=False`` calls the sonar's."""
+    us for 600 points); ``compiled=False`` calls the sonar's. With ``reach`` (the outline's
+    margin test, no sonar counterpart) it is ``_kernels.deep_in_view`` either way."""
 
     def __init__(self, sonar: Sonar, compiled: bool = True) -> None:
         self.sonar = sonar
@@ -326,7 +327,7 @@ class TrackedPerception:
         sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
         normals = pieces(np.concatenate([c.surface_normals() for c in clouds]), sizes)
         outlines = [None] * len(past)
-        if all(c.outline is not None for c in clouds):
+        if all(c.outline is not None for c in clouds):  # a Cloud's outline is optional
             outlines = pieces(np.concatenate([c.outline for c in clouds]), sizes)
         s_n = np.concatenate(
             [
