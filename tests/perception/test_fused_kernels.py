@@ -116,7 +116,8 @@ def test_moving_faces_from_the_stream_equal_the_generators(monkeypatch):
     p = p + v * tau[:, None] + rng.normal(0.0, 0.03, p.shape)
     p -= p.mean(axis=0)
     args = (0.05, 6.0, registration.FACE_PINGS, *registration._plane_limits())
-    want = _kernels.moving_faces(p, tau, registration._seeded(), 0.2, 3, 64, args)
+    faces = registration.MAX_PLANES
+    want = _kernels.moving_faces(p, tau, registration._seeded(), 0.2, faces, 64, args)
     assert want[0] >= 2
     got = registration._compiled_faces(p, tau, 0.05, 6.0, 0.2)
     monkeypatch.setattr(registration, "STREAM_WORDS", 64)  # runs out: more words

@@ -167,6 +167,48 @@ def test_planes_compiled_equals_numpy():
     np.testing.assert_array_equal(np.abs(got.normals @ ref.normals.T).max(axis=1) > 0.999, True)
 
 
+def _tunnel(rng, v, pings=5, mouth=60, wall=20):
+    """A tunnel moving at v, seen from before its mouth: ``mouth`` points per ping on the
+    mouth's face (y = 0) around a 30 m x 40 m window, ``wall`` on each of the window's
+    four walls inside (x = +-15, z = +-20, 0 < y < 40)."""
+    sizes = [mouth, wall, wall, wall, wall]
+    face = np.tile(np.repeat(np.arange(5), sizes), pings)
+    tau = np.repeat(np.arange(-pings + 1.0, 1.0), sum(sizes))
+    a, b = rng.uniform(0.0, 1.0, (2, len(tau)))
+    x_out = np.where(a < 0.5, -15.0 - 20.0 * a, 15.0 + 20.0 * (a - 0.5))  # beside the window
+    p = np.select(
+        [face[:, None] == k for k in range(5)],
+        [
+            np.c_[x_out, np.zeros_like(a), -40.0 + 80.0 * b],
+            np.c_[np.full_like(a, -15.0), 40.0 * a, -20.0 + 40.0 * b],
+            np.c_[np.full_like(a, 15.0), 40.0 * a, -20.0 + 40.0 * b],
+            np.c_[-15.0 + 30.0 * a, 40.0 * b, np.full_like(a, -20.0)],
+            np.c_[-15.0 + 30.0 * a, 40.0 * b, np.full_like(a, 20.0)],
+        ],
+    )
+    p = p + v * tau[:, None] + rng.normal(0.0, 0.03, p.shape)
+    return p - p.mean(axis=0), tau
+
+
+def test_a_tunnel_s_mouth_and_walls_give_its_velocity_in_every_direction():
+    # five faces, more than a box shows: the walls give x and z, which the mouth does
+    # not. Measured, 20 seeds: 16 fits of all three directions, 3 with MAX_PLANES = 3
+    # (the walls left over: no fit, x and z left at the prior)
+    v = np.array([0.4, -0.2, 0.3])
+    good = {False: 0, True: 0}
+    for seed in range(20):
+        p, tau = _tunnel(np.random.default_rng(seed), v)
+        for compiled in good:
+            fit = _planes(p, tau, np.zeros(3), 0.05, p[tau == 0.0], 6.0, compiled=compiled)
+            good[compiled] += bool(
+                fit is not None
+                and fit.directions.shape[1] == 3
+                and np.allclose(fit.velocity, v, atol=0.05)
+                and np.sqrt(fit.variances).max() < 0.05
+            )
+    assert good[False] == good[True] >= 15
+
+
 def test_each_thread_draws_its_own_fixed_stream():
     # a Dask worker runs episodes on threads: a shared Generator reset per fit interleaved
     # their draws, and a threaded sweep differed from a serial one (seen in CI)

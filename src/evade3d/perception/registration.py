@@ -28,7 +28,11 @@ observe get no value at all (``kalman`` then leaves them at the prior).
     within ``FIT_SIGMAS`` of the noise is used. If none fits (a box seen at a corner,
     the faces of a tunnel wall), up to ``MAX_PLANES`` moving planes are found one after
     the other by RANSAC on (p, τ) (four points fix n, u, d of n·p − u·τ = d) and refined
-    like the single plane; each gives n_i·v = u_i with its variance, and the stacked
+    like the single plane (five: a tunnel seen from its mouth shows the mouth's face and
+    four walls; measured with three, a gap episode's tunnel whose walls then fitted no
+    set kept their motion across the tunnel at the prior, the walls were widened to 2r
+    and remembered growing by 6 m/s, and the vehicle took 242 s to the goal, 63 s with
+    five); each gives n_i·v = u_i with its variance, and the stacked
     information Σ n_i n_iᵀ / σ_i² gives v along the span of the normals (two faces of a
     box: the horizontal; the vertical stays unobserved until a top or bottom is seen).
     A face whose normal adds no direction to the earlier faces' (``OBSERVABLE_FRACTION``
@@ -95,7 +99,7 @@ MAX_RADIUS = 60.0  # m, larger cylinders / spheres are left to the plane
 MIN_CLOUDS = 3  # pings a moving primitive is fitted to, at least
 GN_ITERATIONS = 10
 WEIGHT_TOLERANCE = 1e-4  # IRLS stops when no Huber weight moves more (measured: <= 1e-6 m/s)
-MAX_PLANES = 3  # faces of a box seen at once, at most
+MAX_PLANES = 5  # faces seen at once, at most: a box shows 3, a tunnel its mouth and 4 walls
 RANSAC_SAMPLES = 64  # four-point hypotheses per plane
 MIN_PLANE_POINTS = 6
 FACE_PINGS = 2  # pings (of MIN_PLANE_POINTS points each) a further face of a set needs
@@ -880,10 +884,11 @@ def _observable(info: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 def _distinct_faces(planes: list[_MovingPlane]) -> list[_MovingPlane]:
     """The faces, in the order found, that each add a direction to the earlier ones'
-    normals (``_observable``); the others lie too close to them to be another face."""
+    normals (``_observable``); the others lie too close to them to be another face, or
+    come after three that span every direction (a tunnel's opposite walls)."""
     kept = planes[:1]
     for pl in planes[1:]:
-        if _independent([*(f.n for f in kept), pl.n]):
+        if len(kept) < 3 and _independent([*(f.n for f in kept), pl.n]):
             kept.append(pl)
     return kept
 
