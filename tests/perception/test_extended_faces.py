@@ -1,4 +1,5 @@
-"""Dense sonar (128 x 128 beams over 50 deg) on faces far larger than its footprint.
+"""Faces far larger than the sonar's footprint: the dense sonar's (128 x 128 beams over
+50 deg), and a tunnel that the paper's sonar sees from inside.
 
 Measured on paper-2-dense (the tunnel's 175 x 100 m box faces): the vehicle turning and
 pitching in front of the tunnel saw a different patch of the same face every ping, so
@@ -85,3 +86,34 @@ def _assert_one_static_track(out, updates: int) -> None:
     last = out[-1][1]
     assert last.details["point_track_updates"].min() == updates
     assert np.abs(last.details["point_velocities"][:, 1]).max() <= 0.05
+
+
+def _box(xa, xb, za, zb, y0=60.0, y1=120.0):
+    centre = ((xa + xb) / 2.0, (y0 + y1) / 2.0, (za + zb) / 2.0)
+    return BoxConfig(shape="box", center=centre, size=(xb - xa, y1 - y0, zb - za))
+
+
+def test_inside_a_tunnel_its_walls_are_not_widened():
+    # the paper's sonar flying down a 60 m tunnel (a window 33 m x 52 m in a wall): its
+    # mouth and four walls are one track, whose fit needs five faces; with three
+    # (registration.MAX_PLANES before) the walls' motion across the tunnel stayed at
+    # the prior, and the points within 40 m had radii to 48-72 m (2r and more)
+    w, h = 16.5, 26.0
+    tunnel = [
+        _box(-250.0, -w, -150.0, 150.0),
+        _box(w, 250.0, -150.0, 150.0),
+        _box(-w, w, -150.0, -h),
+        _box(-w, w, h, 150.0),
+    ]
+    world, sonar = World.from_configs(tunnel), Sonar(SonarConfig())
+    perc = TrackedPerception(ControllerConfig(), R, SonarConfig())
+    rng = np.random.default_rng(0)
+    inside = []
+    for k in range(16):
+        q = np.array([0.0, 6.0 * k, 0.0])  # the mouth at y = 60 m: inside from ping 11
+        ping = sonar.ping(world, q, np.pi / 2, 0.0, float(k), rng)
+        out = perc.update(float(k), q, np.pi / 2, 0.0, ping.points)
+        near = np.linalg.norm(out.points - q, axis=1) < 40.0
+        if q[1] > 60.0:
+            inside.append(out.radii[near].max())
+    assert len(inside) == 5 and max(inside) < 1.5 * R
