@@ -100,7 +100,7 @@ class ControllerConfig(Model):
     # perception = "tracked" (perception/tracked.py): per-obstacle tracks
     track_registration: Literal["surface", "point-to-plane", "point-to-point"] = "surface"
     track_memory_time: NonNegative = 10.0  # s, T: points out of view kept, unseen tracks live
-    track_static_memory_time: NonNegative = 60.0  # s, T of a track found static (tracking)
+    track_static_memory_time: NonNegative = 60.0  # s, T of a track of known velocity (tracking)
     track_accel_std: Positive = 0.05  # m/s², constant-velocity filter process noise
     track_widen_time: NonNegative = 10.0  # s, radius += min(2σ_v·this, r) per point
     track_outline: bool = True  # on a track's outline σ_v also along it (perception/outline.py)

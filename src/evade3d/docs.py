@@ -89,7 +89,7 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
     "controller.track_memory_time": ("s", "T: points out of view are kept, unseen tracks live"),
     "controller.track_static_memory_time": (
         "s",
-        "T of a static track (slower than 0.3 m/s, velocity known to 10 % of the prior), "
+        "T of a track whose velocity is known (to 10 % of the prior), static or moving, "
         "while it stays so",
     ),
     "controller.track_accel_std": ("m/s²", "process noise of the constant-velocity filter"),

@@ -201,6 +201,44 @@ def test_points_that_leave_the_field_of_view_are_remembered_fail_safe():
     assert remembered[-1] == 0  # forgotten T seconds after last seen
 
 
+def test_a_moving_track_of_known_velocity_is_remembered_as_long_as_a_static_one():
+    # a wall coming at the vehicle at 2 m/s, then behind the turned sonar: its velocity
+    # known, it is remembered for track_static_memory_time (predicted by that velocity,
+    # the truth inside the widened radii), not forgotten after track_memory_time (measured
+    # before, dense sonar: an overtaken cylinder forgotten 10 s after the view lost it)
+    box = [
+        BoxConfig(
+            shape="box", center=(70.0, 0.0, 10.0), size=(4.0, 60.0, 30.0), velocity=(-2, 0, 0)
+        )
+    ]
+    cfg = ControllerConfig(track_memory_time=6.0, track_static_memory_time=30.0)
+    perc = TrackedPerception(cfg, R, SONAR)
+    world, sonar = World.from_configs(box), Sonar(SONAR)
+    rng = np.random.default_rng(2)
+    last_seen, remembered, moving_known, checked = None, [], False, 0
+    for k in range(40):
+        away = k >= 8
+        q = np.array([28.0 - 4.0 * (k - 8) if away else 4.0 * k, 0.0, 10.0])
+        psi = np.pi if away else 0.0
+        ping = sonar.ping(world, q, psi, 0.0, float(k), rng)
+        seen = perc.update(float(k), q, psi, 0.0, ping.points)
+        if ping.num_points:
+            last_seen = k
+        moving_known |= any(
+            tr.updates >= 3 and np.linalg.norm(tr.velocity) > 1.0 for tr in perc.tracker.tracks
+        )
+        remembered.append(seen.details["remembered_points"])
+        if ping.num_points == 0 and remembered[-1]:
+            mem, radii = seen.points[len(ping.points) :], seen.radii[len(ping.points) :]
+            off = np.abs(world.signed_distance(mem, float(k)))
+            assert np.all(off <= radii - R + 1.5), (k, off.max())
+            checked += 1
+    assert moving_known and last_seen == 7
+    assert remembered[last_seen + 6 + 2] > 0  # beyond track_memory_time
+    assert remembered[last_seen + 30 + 1] == 0  # forgotten after static_memory_time
+    assert checked > 8
+
+
 @pytest.mark.parametrize("static_memory", [6.0, 30.0])
 def test_a_static_track_is_remembered_for_the_static_memory_time(static_memory):
     # fly at a static wall, then turn and fly away from it: behind the sonar, its points
@@ -220,7 +258,9 @@ def test_a_static_track_is_remembered_for_the_static_memory_time(static_memory):
         seen = perc.update(float(k), q, psi, 0.0, ping.points)
         if ping.num_points:
             last_seen = k
-        static |= any(tr.static() for tr in perc.tracker.tracks)
+        static |= any(
+            tr.known() and np.linalg.norm(tr.velocity) < 0.3 for tr in perc.tracker.tracks
+        )
         remembered.append(seen.details["remembered_points"])
     assert static and last_seen == 7
     assert remembered[last_seen + int(static_memory) - 1] > 0  # still remembered

@@ -6,8 +6,8 @@ non-collision check uses:
 
 * every point of the ping, with the velocity of its track;
 * short-term memory: points of the last ``track_memory_time`` seconds
-  (``track_static_memory_time`` for a static track, ``tracking.Track.static``) that are now
-  outside the sonar's field of view (``Sonar.in_field_of_view``), moved with their
+  (``track_static_memory_time`` for a track of known velocity, ``tracking.Track.known``)
+  that are now outside the sonar's field of view (``Sonar.in_field_of_view``), moved with their
   track's velocity to the ping time. Their radius also grows by
   min(2·σ_n, ``max_obstacle_speed``) × age, σ_n the velocity standard deviation along
   the point's surface normal (``tracking``: its fitted normal, else that of its ping's
@@ -30,7 +30,7 @@ non-collision check uses:
   by its motion along itself. Static faces too, whose motion along themselves no fit
   observes either: measured, paper-1 seed 0 found no safe candidate at 25 of its 44
   steps (the tunnel's mouth widened to 2r; none without the outline) and reached the
-  goal; leaving static tracks (``Track.static``) out did worse with the dense sonar
+  goal; leaving static tracks out did worse with the dense sonar
   (100 gap episodes: 21 collisions against 3 with them, 10 without any outline).
 
 The sensor model (beam spacing for the clustering distance, field of view for the
@@ -302,7 +302,7 @@ class TrackedPerception:
         Newest track and cloud first (the voxel thinning keeps each voxel's first)."""
         past = []
         for tr in reversed(self.tracker.tracks):
-            limit = self.tracker.memory_time(tr)  # once per track: it asks Track.static
+            limit = self.tracker.memory_time(tr)  # once per track: it asks Track.known
             recent = [c for c in reversed(tr.clouds) if c.time < time and time - c.time <= limit]
             past.append((tr, recent))
         past = [(tr, clouds) for tr, clouds in past if clouds]

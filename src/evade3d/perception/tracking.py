@@ -46,14 +46,20 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    speed along an observed direction exceeds the known maximum obstacle speed by more
    than three of its standard deviations (then the fit is wrong);
 5. tracks not seen for their memory time die: ``memory_time``, or
-   ``static_memory_time`` for a static track (``Track.static``: speed below
-   ``STATIC_SPEED``, velocity known to within 10 % of the prior std). Its clouds are
-   kept as long, so a wall the vehicle turned away from is remembered (measured, dense
-   sonar's 50° view, 100 gap episodes: 60 s for static tracks took the goal from 26 to
-   53 and collisions from 38 to 10; 30 s for every track, 48 and 21). The filter's
-   process noise widens an unseen track's velocity, so a track stops being static, and
-   dies, before ``static_memory_time`` if its velocity was not known well: a wall seen
-   in 8 pings is remembered 36 s of 60 (tests/perception/test_tracking.py).
+   ``static_memory_time`` for a track whose velocity is known (``Track.known``: within
+   10 % of the prior std along the directions its fits observe), static or moving. Its
+   clouds are kept as long, so a wall the vehicle turned away from is remembered
+   (measured, dense sonar's 50° view, 100 gap episodes: 60 s for static tracks took the
+   goal from 26 to 53 and collisions from 38 to 10; 30 s for every track, 48 and 21),
+   and so is an obstacle moving beside it out of view, predicted by its velocity
+   (measured with static tracks only, dense sonar, 200 per moving class: a cylinder
+   overtaken at 5 m/s, its velocity known, was forgotten 10 s after the 50° view lost
+   it and the vehicle turned back into it; 3 collisions in 1,000, 1 since, timeouts 1
+   against 2, side flips 4.3 against 3.8 %; the paper sonar's 5,000 moving and 1,400
+   nominal episodes had the same outcomes). The filter's process noise widens an
+   unseen track's velocity, so a track stops being known, and dies, before
+   ``static_memory_time`` if its velocity was not known well: a wall seen in 8 pings is
+   remembered 36 s of 60 (tests/perception/test_tracking.py).
 
 Normals. Each stored cloud has a surface normal per point (the memory and the widening
 of ``tracked`` take the velocity uncertainty along it): the fitted primitive's where a
@@ -111,9 +117,8 @@ from evade3d.perception.segmentation import (
 MODEL_PINGS = 6  # clouds of a track an estimate uses (the newest and five before)
 MAX_TRACK_POINTS = 256  # points of one ping a track stores, at most (module docstring)
 MAX_TRACK_CLOUDS = 24  # clouds a track stores, at most
-STATIC_UPDATES = 3  # estimates before a track can be found static
-STATIC_SPEED = 0.3  # m/s: a static track is slower than this
-STATIC_CONFIDENCE = 0.9  # and its velocity known to within 10 % of the prior std
+KNOWN_UPDATES = 3  # estimates before a track's velocity can be known
+KNOWN_CONFIDENCE = 0.9  # and it within 10 % of the prior std
 GATE_SIGMAS = 3.0
 MIN_OVERLAP = 6  # points in the part both pings could see, at least, to compare there
 BRUTE_FORCE_PAIRS = 65_536  # query × reference points up to which local normals' k-NN is
@@ -271,14 +276,10 @@ class Track:
         """(n, 3) the cloud's points moved on to ``time`` with the track's velocity."""
         return cloud.points + self.kf.v * (time - cloud.time)
 
-    def static(self) -> bool:
-        """At least ``STATIC_UPDATES`` estimates, speed at most ``STATIC_SPEED`` and
-        ``confidence`` at least ``STATIC_CONFIDENCE`` (which falls while it is unseen)."""
-        return (
-            self.updates >= STATIC_UPDATES
-            and float(np.linalg.norm(self.velocity)) <= STATIC_SPEED
-            and self.confidence() >= STATIC_CONFIDENCE
-        )
+    def known(self) -> bool:
+        """At least ``KNOWN_UPDATES`` estimates and ``confidence`` at least
+        ``KNOWN_CONFIDENCE`` (which falls while it is unseen), whatever its speed."""
+        return self.updates >= KNOWN_UPDATES and self.confidence() >= KNOWN_CONFIDENCE
 
     def confidence(self) -> float:
         """1 − (largest velocity std along the last fit's observable directions / prior
@@ -300,7 +301,7 @@ class TrackerConfig:
     registration: str  # "surface", "point-to-plane" or "point-to-point"
     lag_steps: int = 2  # k_d of the point-to-point estimator
     noise: float = 0.05  # m, sensor noise: floor of every residual scale
-    static_memory_time: float | None = None  # s, T of a static track (None: memory_time)
+    static_memory_time: float | None = None  # s, T of a known track (None: memory_time)
     outline: bool = True  # store each cloud's outline directions (``outline``)
 
 
@@ -585,10 +586,10 @@ class Tracker:
         return Cloud(time, own, sensor, normals=normals, pose=pose, radius=radius, outline=outline)
 
     def memory_time(self, tr: Track) -> float:
-        """T of this track: ``static_memory_time`` once it is static (``Track.static``),
-        else ``memory_time``."""
+        """T of this track: ``static_memory_time`` while its velocity is known
+        (``Track.known``), else ``memory_time``."""
         cfg = self.config
-        if cfg.static_memory_time is None or not tr.static():
+        if cfg.static_memory_time is None or not tr.known():
             return cfg.memory_time
         return cfg.static_memory_time
 
