@@ -201,6 +201,20 @@ def test_points_that_leave_the_field_of_view_are_remembered_fail_safe():
     assert remembered[-1] == 0  # forgotten T seconds after last seen
 
 
+def _fly_at_then_away(obstacles, cfg, pings):
+    """Fly at 4 m/s toward x for 8 pings, then turn and fly back: per ping (k, ping,
+    perceived, perception, world)."""
+    perc = TrackedPerception(cfg, R, SONAR)
+    world, sonar = World.from_configs(obstacles), Sonar(SONAR)
+    rng = np.random.default_rng(2)
+    for k in range(pings):
+        away = k >= 8
+        q = np.array([28.0 - 4.0 * (k - 8) if away else 4.0 * k, 0.0, 10.0])
+        psi = np.pi if away else 0.0
+        ping = sonar.ping(world, q, psi, 0.0, float(k), rng)
+        yield k, ping, perc.update(float(k), q, psi, 0.0, ping.points), perc, world
+
+
 def test_a_moving_track_of_known_velocity_is_remembered_as_long_as_a_static_one():
     # a wall coming at the vehicle at 2 m/s, then behind the turned sonar: its velocity
     # known, it is remembered for track_static_memory_time (predicted by that velocity,
@@ -212,16 +226,8 @@ def test_a_moving_track_of_known_velocity_is_remembered_as_long_as_a_static_one(
         )
     ]
     cfg = ControllerConfig(track_memory_time=6.0, track_static_memory_time=30.0)
-    perc = TrackedPerception(cfg, R, SONAR)
-    world, sonar = World.from_configs(box), Sonar(SONAR)
-    rng = np.random.default_rng(2)
     last_seen, remembered, moving_known, checked = None, [], False, 0
-    for k in range(40):
-        away = k >= 8
-        q = np.array([28.0 - 4.0 * (k - 8) if away else 4.0 * k, 0.0, 10.0])
-        psi = np.pi if away else 0.0
-        ping = sonar.ping(world, q, psi, 0.0, float(k), rng)
-        seen = perc.update(float(k), q, psi, 0.0, ping.points)
+    for k, ping, seen, perc, world in _fly_at_then_away(box, cfg, 40):
         if ping.num_points:
             last_seen = k
         moving_known |= any(
@@ -243,19 +249,12 @@ def test_a_moving_track_of_known_velocity_is_remembered_as_long_as_a_static_one(
 def test_a_static_track_is_remembered_for_the_static_memory_time(static_memory):
     # fly at a static wall, then turn and fly away from it: behind the sonar, its points
     # are remembered for track_static_memory_time (a static track's points do not drift),
-    # then forgotten; a moving track keeps track_memory_time (the sphere above: 6 s)
+    # then forgotten; a track of unknown velocity keeps track_memory_time (the sphere
+    # above: 6 s)
     wall = [BoxConfig(shape="box", center=(70.0, 0.0, 10.0), size=(4.0, 60.0, 30.0))]
     cfg = ControllerConfig(track_memory_time=6.0, track_static_memory_time=static_memory)
-    perc = TrackedPerception(cfg, R, SONAR)
-    world, sonar = World.from_configs(wall), Sonar(SONAR)
-    rng = np.random.default_rng(2)
     last_seen, remembered, static = None, [], False
-    for k in range(50):
-        away = k >= 8
-        q = np.array([28.0 - 4.0 * (k - 8) if away else 4.0 * k, 0.0, 10.0])
-        psi = np.pi if away else 0.0
-        ping = sonar.ping(world, q, psi, 0.0, float(k), rng)
-        seen = perc.update(float(k), q, psi, 0.0, ping.points)
+    for k, ping, seen, perc, _ in _fly_at_then_away(wall, cfg, 50):
         if ping.num_points:
             last_seen = k
         static |= any(
