@@ -54,9 +54,9 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    and so is an obstacle moving beside it out of view, predicted by its velocity
    (measured with static tracks only, dense sonar, 200 per moving class: a cylinder
    overtaken at 5 m/s, its velocity known, was forgotten 10 s after the 50° view lost
-   it and the vehicle turned back into it; 3 collisions in 1,000, 1 since, timeouts 1
-   against 2, side flips 4.3 against 3.8 %; the paper sonar's 5,000 moving and 1,400
-   nominal episodes had the same outcomes). The filter's process noise widens an
+   it and the vehicle turned back into it; collisions in 1,000: 3 before, 1 since;
+   timeouts 1 before, 2 since; side flips 4.3 and 3.8 %; the paper sonar's 5,000 moving
+   and 1,400 nominal episodes had the same outcomes). The filter's process noise widens an
    unseen track's velocity, so a track stops being known, and dies, before
    ``static_memory_time`` if its velocity was not known well: a wall seen in 8 pings is
    remembered 36 s of 60 (tests/perception/test_tracking.py).
