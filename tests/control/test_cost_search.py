@@ -13,6 +13,8 @@ from evade3d.control.cost_search import (
     conflict_term,
     conflict_times,
     first_two,
+    goal_speed,
+    looked_at,
     near_term_intrusion,
     out_of_view,
     representatives,
@@ -670,3 +672,102 @@ def test_it_keeps_an_obstacle_of_unknown_velocity_in_view(compiled):
         assert d.branch == "cost"
         assert d.details["chosen"]["watch"] == pytest.approx(unseen[flagged] if flagged else 0.0)
     assert unseen[True] < unseen[False]
+
+
+def test_looked_at_is_the_sonars_field_of_view_of_this_step():
+    rng = np.random.default_rng(8)
+    cfg = SonarConfig(horizontal_fov_deg=50.0, vertical_fov_deg=30.0, range=1e6)
+    v = rng.normal(size=3) * 5.0
+    cands = rng.normal(size=(400, 3)) * 5.0
+    s = dataclasses.replace(
+        situation(v, np.empty((0, 3)), np.zeros(3)),
+        field_of_view=(cfg.horizontal_fov, cfg.vertical_fov),
+    )
+    got = looked_at(s, cands)
+    expected = Sonar(cfg).in_field_of_view(Q, *yaw_pitch(v), Q + 100.0 * cands)
+    np.testing.assert_array_equal(got, expected)
+    assert 0 < got.sum() < len(cands)
+    assert looked_at(dataclasses.replace(s, field_of_view=None), cands).all()
+
+
+def _turned(d, v) -> float:
+    return float(np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v)))
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_it_turns_where_the_sonar_looked_while_that_is_safe(compiled):
+    # the goal 90 deg to one side, one far point seen: the cheapest safe command turns at
+    # the limit (69 deg), out of a 50 deg view into water no ping has shown
+    cfg = ControllerConfig(
+        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
+    )
+    v = np.array([0.0, 10.0, 0.0])
+    far = Q + np.array([[-300.0, 0.0, 0.0]])
+    s = situation(v, far, np.zeros(3), goal=Q + np.array([400.0, 0.0, 0.0]), cfg=cfg)
+    fov = np.radians(50.0)
+    blind = CostSearch()(s)
+    assert blind.details["chosen"]["safe"] and _turned(blind, v) > fov
+    narrow = CostSearch()(dataclasses.replace(s, field_of_view=(fov, fov)))
+    assert narrow.branch == "cost" and narrow.details["chosen"]["safe"]
+    assert _turned(narrow, v) <= fov / 2 + 1e-9
+    wide = CostSearch()(dataclasses.replace(s, field_of_view=(np.pi, np.pi)))
+    np.testing.assert_array_equal(wide.command, blind.command)  # the paper's 180 deg view
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_with_nothing_safe_in_view_it_turns_out_of_it_rather_than_fall_back(compiled):
+    # a disc of radius 40 m, 40 m ahead, fills the 50 deg view: every command the ping
+    # looked along meets it, one turned further passes it
+    cfg = ControllerConfig(
+        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
+    )
+    rng = np.random.default_rng(9)
+    a, rho = rng.uniform(0.0, 2.0 * np.pi, 2000), 40.0 * np.sqrt(rng.uniform(size=2000))
+    disc = Q + np.column_stack([rho * np.cos(a), np.full(2000, 40.0), rho * np.sin(a)])
+    v = np.array([0.0, 10.0, 0.0])
+    fov = np.radians(50.0)
+    s = dataclasses.replace(situation(v, disc, np.zeros(3), cfg=cfg), field_of_view=(fov, fov))
+    assert not s.checker.safe_mask(np.array([v])).any()
+    d = CostSearch()(s)
+    assert d.branch == "cost" and d.details["chosen"]["safe"]
+    assert not looked_at(s, d.command[None])[0]
+
+
+def _closest_to_goal(monkeypatch, slow: bool, steps: int = 60) -> float:
+    """Fly the evade3d goal command with nothing seen and a 50 deg view, from full speed
+    with the goal 25 m abeam (inside the 29 m circle of a 25 deg turn per step)."""
+    import evade3d.control.cost_search as cs
+
+    if not slow:
+        monkeypatch.setattr(cs, "goal_speed", lambda s, window, turn: window.high)
+    fov = np.radians(50.0)
+    q, v = Q.copy(), np.array([0.0, LIM.max_speed, 0.0])
+    goal = Q + np.array([25.0, 0.0, 0.0])
+    search, closest = CostSearch(), np.inf
+    for _ in range(steps):
+        s = make_situation(
+            q, v, goal, np.empty((0, 3)), np.empty((0, 3)), np.empty(0), LIM, CFG,
+            safety_radius=10.0,
+        )  # fmt: skip
+        d = search(dataclasses.replace(s, field_of_view=(fov, fov)))
+        assert d.branch == "goal" and not limit_violations(v, d.command, LIM, 1.0)
+        q, v = q + d.command, d.command
+        closest = min(closest, float(np.linalg.norm(goal - q)))
+    return closest
+
+
+def test_the_goal_command_slows_to_reach_a_goal_inside_its_turning_circle(monkeypatch):
+    assert _closest_to_goal(monkeypatch, slow=True) < 10.0  # the goal's tolerance
+    assert _closest_to_goal(monkeypatch, slow=False) > 10.0  # measured before: it circled
+
+
+def test_goal_speed_is_the_top_of_the_window_outside_the_circle():
+    v = np.array([0.0, 10.0, 0.0])
+    far = situation(v, np.empty((0, 3)), np.zeros(3), goal=Q + np.array([400.0, 0.0, 0.0]))
+    near = dataclasses.replace(far, goal=Q + np.array([20.0, 0.0, 0.0]))
+    ahead = dataclasses.replace(far, goal=Q + np.array([0.0, 30.0, 0.0]))
+    turn = np.radians(25.0)
+    assert goal_speed(far, far.window, turn) == far.window.high
+    assert goal_speed(ahead, ahead.window, turn) == ahead.window.high
+    # 20 m abeam: the circle of radius 20/2 m, 10·0.436/1 = 4.4 m/s, below the window
+    assert goal_speed(near, near.window, turn) == near.window.low < near.window.high

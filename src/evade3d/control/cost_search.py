@@ -62,7 +62,22 @@ paper-{1,2,3}-dense, 50° view: 2 of 60 runs collided with the max-rate turn, no
 this limit). Slow and heading away from the goal, one grid step of turn costs more than
 the progress it gains (~ the sine of the heading error times the speed), so the cost
 alone holds that course for good (measured: ``gap`` episodes drifting at min_speed,
-nothing in view, for 200 s).
+nothing in view, for 200 s). Where the goal lies inside the circle that turn flies at
+the top of the window, the goal command slows to the speed whose circle reaches it
+(``goal_speed``).
+
+Where the sonar looked first: the candidates heading into this step's field of view
+(``looked_at``; all of them for the paper's 180° view) are searched first, the others
+only when none of those is safe. Lemma 1 knows the points that were seen; water that no
+ping has shown counts as free, and a 50° view turning at α·dt = 69° per step flies into
+it. Measured, paired (dense sonar, sweep seed 0, both rules against neither): ``gap`` ×
+100 went from 49 goals, 4 collisions and 47 timeouts to 76, 0 and 24; ``static-field`` ×
+100 from 100 goals to 99 (1 collision, episode 67, at the end of a wander round the goal);
+the five moving classes × 200 from 997 goals, 1 collision and 2 timeouts to 1,000 goals,
+side flips 3.8 -> 2.7 %. The view rule alone: ``gap`` 76, 0, 24, ``static-field`` 100,
+moving 991 goals and 9 timeouts, 7 of them overtaking episodes whose vehicle circled the
+goal (``goal_speed`` came for those). The paper sonar's runs are unchanged by the view
+rule (every candidate is in a 180° view) and changed by ``goal_speed`` only near the goal.
 
 Without a ping (``Situation.data_age`` > 0) only the slowest speed of the window is a
 candidate: the vehicle slows at the max rate while it flies on aged data, which cannot
@@ -95,7 +110,7 @@ from evade3d.control.search import (
     yaw_offsets,
 )
 from evade3d.control.situation import Decision, Situation
-from evade3d.geometry import FloatArray, rot_yaw_pitch, vector_norm
+from evade3d.geometry import FloatArray, angle_between, rot_yaw_pitch, vector_norm
 
 # the per-candidate terms in the order ``CostSearch._command_terms`` returns them
 _TERMS = tuple("progress turn speed_change pace colregs reversal depth side _side".split())
@@ -250,6 +265,33 @@ def out_of_view(
     across = np.sqrt(x * x + y * y)
     seen = (x >= cos_h * across) & (across >= cos_v * np.sqrt(across * across + z * z))
     return np.count_nonzero((x > 0.0) & ~seen, axis=0) / len(points)
+
+
+def goal_speed(s: Situation, window: SpeedWindow, turn: float) -> float:
+    """The goal command's speed: the top of the window, or, where the goal lies inside
+    the circle the vehicle flies turning ``turn`` per step (radius s·dt/turn), the
+    speed whose circle reaches it, d·turn / (2·dt·sin β) (β the goal's angle off the
+    heading), within the window. Measured without it (dense sonar, the turn held to
+    half the 50° view, radius 29 m at full speed): vehicles circled the goal, 10 m
+    away, until the time ran out."""
+    g = s.goal - s.position
+    beta = angle_between(s.velocity, g)
+    if beta < turn or np.sin(beta) <= 1e-12:  # Eq. (19): straight at it; or behind
+        return window.high
+    reach = vector_norm(g) * turn / (2.0 * s.dt * np.sin(beta))
+    return float(np.clip(reach, window.low, window.high))
+
+
+def looked_at(s: Situation, vel: FloatArray) -> np.ndarray:
+    """(m,) bool: the candidates heading into the sonar's field of view of this step (the
+    ping looked along the current heading ψ, θ); all when the view is not known."""
+    if s.field_of_view is None:
+        return np.ones(len(vel), dtype=bool)
+    body = vel @ rot_yaw_pitch(s.psi, s.theta)  # each row Rᵀc
+    x, across, length = body[:, 0], np.hypot(body[:, 0], body[:, 1]), np.linalg.norm(body, axis=1)
+    cos_h, cos_v = np.cos(0.5 * s.field_of_view[0]), np.cos(0.5 * s.field_of_view[1])
+    tol = 1e-9 * length  # a candidate on the view's edge is in it
+    return (x >= cos_h * across - tol) & (across >= cos_v * length - tol)
 
 
 def near_term_intrusion(
@@ -442,8 +484,9 @@ class CostSearch:
         directions = _directions(s.turn_limit, s.config.grid)
         speed_values = speeds(window, s.config.grid)
         rot = rot_yaw_pitch(s.psi, s.theta)
+        turn = self._goal_turn_limit(s)
         goal_cmd, _ = goal_command(
-            s.position, s.velocity, s.goal, window.high, self._goal_turn_limit(s)
+            s.position, s.velocity, s.goal, goal_speed(s, window, turn), turn
         )
         vel = np.empty((1 + len(speed_values) * len(directions.rows), 3))
         vel[0] = goal_cmd
@@ -481,7 +524,13 @@ class CostSearch:
             s.points, s.point_velocities, s.point_radii, self.max_representatives
         )
         search = self._search_compiled if self._compiled_search(s) else self._search
-        search(s, vel, under, bound, (pts, pvel, prad), terms, (safe, ttc, margin, intrusion, cost))
+        looked = looked_at(s, vel)
+        for allowed in (under & looked, under & ~looked):  # where the sonar looked first
+            if allowed.any() and not safe.any():
+                search(
+                    s, vel, allowed, bound, (pts, pvel, prad), terms,
+                    (safe, ttc, margin, intrusion, cost),
+                )  # fmt: skip
         nothing_seen = goal_safe and not len(s.points)
         if nothing_seen:  # the goal-seeking law (Eq. 22), as in the paper
             safe[0] = True
