@@ -76,8 +76,9 @@ it. Measured, paired (dense sonar, sweep seed 0, both rules against neither): ``
 the five moving classes × 200 from 997 goals, 1 collision and 2 timeouts to 1,000 goals,
 side flips 3.8 -> 2.7 %. The view rule alone: ``gap`` 76, 0, 24, ``static-field`` 100,
 moving 991 goals and 9 timeouts, 7 of them overtaking episodes whose vehicle circled the
-goal (``goal_speed`` came for those). The paper sonar's runs are unchanged by the view
-rule (every candidate is in a 180° view) and changed by ``goal_speed`` only near the goal.
+goal (``goal_speed`` came for those). The view rule leaves the paper sonar's runs as
+they were (every candidate is in a 180° view); with both, its sweeps (1,000 per moving
+class, 200 of each class) had the same outcomes and side flips as before.
 
 Without a ping (``Situation.data_age`` > 0) only the slowest speed of the window is a
 candidate: the vehicle slows at the max rate while it flies on aged data, which cannot
@@ -263,8 +264,14 @@ def out_of_view(
     y = -sp * rel[..., 0] + cp * rel[..., 1]
     z = st * along + ct * rel[..., 2]
     across = np.sqrt(x * x + y * y)
-    seen = (x >= cos_h * across) & (across >= cos_v * np.sqrt(across * across + z * z))
+    seen = _in_view(x, across, np.sqrt(across * across + z * z), cos_h, cos_v)
     return np.count_nonzero((x > 0.0) & ~seen, axis=0) / len(points)
+
+
+def _in_view(x, across, length, cos_h: float, cos_v: float, tol=0.0) -> np.ndarray:
+    """|azimuth| <= a as x >= cos(a)·across, |elevation| <= b as across >= cos(b)·length
+    (body frame: across = hypot(x, y), length = ‖(x, y, z)‖); ``tol`` widens both."""
+    return (x >= cos_h * across - tol) & (across >= cos_v * length - tol)
 
 
 def goal_speed(s: Situation, window: SpeedWindow, turn: float) -> float:
@@ -290,8 +297,7 @@ def looked_at(s: Situation, vel: FloatArray) -> np.ndarray:
     body = vel @ rot_yaw_pitch(s.psi, s.theta)  # each row Rᵀc
     x, across, length = body[:, 0], np.hypot(body[:, 0], body[:, 1]), np.linalg.norm(body, axis=1)
     cos_h, cos_v = np.cos(0.5 * s.field_of_view[0]), np.cos(0.5 * s.field_of_view[1])
-    tol = 1e-9 * length  # a candidate on the view's edge is in it
-    return (x >= cos_h * across - tol) & (across >= cos_v * length - tol)
+    return _in_view(x, across, length, cos_h, cos_v, 1e-9 * length)  # its edge is in it
 
 
 def near_term_intrusion(
