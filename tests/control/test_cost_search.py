@@ -688,6 +688,14 @@ def test_looked_at_is_the_sonars_field_of_view_of_this_step():
     np.testing.assert_array_equal(got, expected)
     assert 0 < got.sum() < len(cands)
     assert looked_at(dataclasses.replace(s, field_of_view=None), cands).all()
+    # a view reaching the turn limit each way holds every command within it (Eq. 6)
+    wide = SonarConfig(horizontal_fov_deg=140.0, vertical_fov_deg=140.0, range=1e6)
+    off = np.arccos(cands @ v / np.linalg.norm(cands, axis=1) / np.linalg.norm(v))
+    within = cands[off <= s.turn_limit]
+    s = dataclasses.replace(s, field_of_view=(wide.horizontal_fov, wide.vertical_fov))
+    assert 2 * s.turn_limit <= wide.horizontal_fov and len(within) > 10
+    assert looked_at(s, within).all()
+    assert Sonar(wide).in_field_of_view(Q, *yaw_pitch(v), Q + 100.0 * within).all()
 
 
 def _turned(d, v) -> float:

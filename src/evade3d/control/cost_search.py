@@ -291,8 +291,10 @@ def goal_speed(s: Situation, window: SpeedWindow, turn: float) -> float:
 
 def looked_at(s: Situation, vel: FloatArray) -> np.ndarray:
     """(m,) bool: the candidates heading into the sonar's field of view of this step (the
-    ping looked along the current heading ψ, θ); all when the view is not known."""
-    if s.field_of_view is None:
+    ping looked along the current heading ψ, θ); all when the view is not known, or when
+    it reaches α·dt each way (the paper's 180°): a candidate's azimuth and elevation are
+    at most its angle off the heading, at most α·dt (Eq. 6)."""
+    if s.field_of_view is None or 0.5 * min(s.field_of_view) >= s.turn_limit:
         return np.ones(len(vel), dtype=bool)
     body = vel @ rot_yaw_pitch(s.psi, s.theta)  # each row Rᵀc
     x, across, length = body[:, 0], np.hypot(body[:, 0], body[:, 1]), np.linalg.norm(body, axis=1)
