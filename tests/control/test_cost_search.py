@@ -614,7 +614,11 @@ def test_with_nothing_seen_it_turns_no_faster_than_a_narrow_sonar_can_look():
     "heading error), so the cost search holds its course. Taking the goal command in free "
     "water (safe, 2r clear) fixed it and cut paper-sonar collisions 8 -> 4 in 1,400, but "
     "with the dense sonar's 50 deg view its max-rate turns into unseen water made 5 of 5 "
-    "checked paper-*-dense seeds collide (measured at 26eba6a); reverted",
+    "checked paper-*-dense seeds collide (measured at 26eba6a); reverted. Retried on "
+    "08529f3 with the goal command's turn held to half the view and no point of unknown "
+    "velocity: it passed this test, but sweeps (seed 0) had the same outcomes (paper "
+    "1,400 of 1,400; dense moving 1,000 of 1,000; dense gap 75 goals against 76) and more "
+    "side flips (3.80 -> 4.59 % paper, 2.71 -> 3.00 % dense, head-on 5.4 %); not kept",
 )
 def test_in_free_water_heading_away_from_the_goal_it_turns_back():
     # slow and heading away from the goal, a few points far off to one side (with none at
