@@ -783,3 +783,23 @@ def test_goal_speed_is_the_top_of_the_window_outside_the_circle():
     assert goal_speed(ahead, ahead.window, turn) == ahead.window.high
     # 20 m abeam: the circle of radius 20/2 m, 10·0.436/1 = 4.4 m/s, below the window
     assert goal_speed(near, near.window, turn) == near.window.low < near.window.high
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_with_nothing_safe_it_falls_back_where_the_sonar_looked(compiled):
+    # a point 60 m abeam, widened to 150 m: every command is inside its sphere (unsafe),
+    # none comes within r of the point itself; the goal 90 deg to the other side, so the
+    # cost turns at the limit, out of a 50 deg view
+    cfg = ControllerConfig(
+        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
+    )
+    v = np.array([0.0, 10.0, 0.0])
+    abeam = Q + np.array([[-60.0, 0.0, 0.0]])
+    side_goal = Q + np.array([400.0, 0.0, 0.0])
+    s = situation(v, abeam, np.zeros(3), radius=150.0, goal=side_goal, cfg=cfg)
+    s = dataclasses.replace(s, safety_radius=10.0)
+    blind = CostSearch()(s)
+    assert blind.branch == "fallback" and _turned(blind, v) > np.radians(25.0)
+    fov = np.radians(50.0)
+    narrow = CostSearch()(dataclasses.replace(s, field_of_view=(fov, fov)))
+    assert narrow.branch == "fallback" and _turned(narrow, v) <= fov / 2 + 1e-9

@@ -78,7 +78,13 @@ side flips 3.8 -> 2.7 %. The view rule alone: ``gap`` 76, 0, 24, ``static-field`
 moving 991 goals and 9 timeouts, 7 of them overtaking episodes whose vehicle circled the
 goal (``goal_speed`` came for those). The view rule leaves the paper sonar's runs as
 they were (every candidate is in a 180° view); with both, its sweeps (1,000 per moving
-class, 200 of each class) had the same outcomes and side flips as before.
+class, 200 of each class) had the same outcomes and side flips as before. With no
+candidate safe, the fallback ranks heading where the sonar looked right after the
+intrusion into the spheres of radius r itself (unseen water before a widened sphere,
+never before r): measured, dense ``gap`` × 100 from 76 goals, 0 collisions, 24 timeouts
+to 90, 1, 9 (side flips 6.1 -> 3.6 %), ``static-field`` 99 -> 100, the moving classes ×
+200 with sweep seeds 0 and 1 the same outcomes (1,000; 998, overtaking 5 and 137
+colliding either way), the paper sonar's 1,400 the same outcomes and side flips.
 
 Without a ping (``Situation.data_age`` > 0) only the slowest speed of the window is a
 candidate: the vehicle slows at the max rate while it flies on aged data, which cannot
@@ -557,7 +563,7 @@ class CostSearch:
             # without a safe candidate the ranking decides where the vehicle goes: every
             # candidate, against a four times finer cloud
             best, runner = self._rank_unsafe(
-                s, vel, (wet, under), terms, cost, (ttc, margin, intrusion)
+                s, vel, (wet, under, looked), terms, cost, (ttc, margin, intrusion)
             )
             branch = "fallback"
         side = int(terms["_side"][best])
@@ -615,15 +621,16 @@ class CostSearch:
         self,
         s: Situation,
         vel: FloatArray,
-        surface: tuple[np.ndarray, np.ndarray],
+        surface: tuple[np.ndarray, np.ndarray, np.ndarray],
         terms: dict[str, FloatArray],
         cost: FloatArray,
         out: tuple[FloatArray, FloatArray, FloatArray],
     ) -> tuple[int, int]:
         """The first two candidates by: below the surface, clear of it (``surface`` =
-        wet, under), the intrusion into the spheres of radius r itself (the widening for
-        uncertain velocities must not outrank the surfaces the vehicle is about to
-        touch), then into the widened ones, the most time, the largest margin, J; all
+        wet, under, looked), the intrusion into the spheres of radius r itself (the
+        widening for uncertain velocities must not outrank the surfaces the vehicle is
+        about to touch), heading where the sonar looked (``looked_at``), then the
+        intrusion into the widened spheres, the most time, the largest margin, J; all
         against a four times finer cloud. Each key is computed only for the rows still
         among the first two (ties kept) by the keys before it, so the result is that of
         ``first_two`` over every row; with ``s.explain`` every row keeps every key.
@@ -653,11 +660,12 @@ class CostSearch:
             self._cost(s, r, terms, margin, cost)
             return cost[r]
 
-        wet, under = surface
+        wet, under, looked = surface
         stages = (
             lambda r: ~wet[r],
             lambda r: ~under[r],
             lambda r: np.round(near(hard, r), 3),
+            lambda r: ~looked[r],
             lambda r: np.round(_store(intrusion, r, near(reps, r)), 3),
             lambda r: -np.round(np.minimum(_store(ttc, r, conflict("ttc", r)), s.horizon), 6),
             lambda r: -np.round(_store(margin, r, conflict("margin", r)), 6),
