@@ -85,6 +85,9 @@ never before r): measured, dense ``gap`` × 100 from 76 goals, 0 collisions, 24 
 to 90, 1, 9 (side flips 6.1 -> 3.6 %), ``static-field`` 99 -> 100, the moving classes ×
 200 with sweep seeds 0 and 1 the same outcomes (1,000; 998, overtaking 5 and 137
 colliding either way), the paper sonar's 1,400 the same outcomes and side flips.
+Measured and not kept: the safe candidates out of view left to that fallback (searching
+only where the sonar looked): dense ``gap`` 87, 0, 13, ``static-field`` 99, and 1 and 3
+collisions in the moving classes (seeds 0, 1).
 
 Without a ping (``Situation.data_age`` > 0) only the slowest speed of the window is a
 candidate: the vehicle slows at the max rate while it flies on aged data, which cannot
