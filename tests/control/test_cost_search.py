@@ -41,6 +41,12 @@ def situation(v, pts, vo, radius=10.0, horizon=80.0, goal=GOAL, cfg=CFG):
     )
 
 
+def _config(compiled: bool) -> ControllerConfig:
+    return ControllerConfig(
+        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
+    )
+
+
 @pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
 def test_conflict_times_match_a_sampled_oracle(compiled):
     rng = np.random.default_rng(0)
@@ -663,9 +669,7 @@ def test_it_keeps_an_obstacle_of_unknown_velocity_in_view(compiled):
     pts = Q + 110.0 * np.array([-np.sin(bearing), np.cos(bearing), 0.0])
     pts = pts + rng.normal(size=(40, 3)) * 4.0
     fov = (np.radians(50.0), np.radians(50.0))
-    cfg = ControllerConfig(
-        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
-    )
+    cfg = _config(compiled)
     s = situation(np.array([0.0, 10.0, 0.0]), pts, np.zeros(3), radius=20.0, cfg=cfg)
     s = dataclasses.replace(s, field_of_view=fov, safety_radius=10.0)
     unseen = {}
@@ -710,9 +714,7 @@ def _turned(d, v) -> float:
 def test_it_turns_where_the_sonar_looked_while_that_is_safe(compiled):
     # the goal 90 deg to one side, one far point seen: the cheapest safe command turns at
     # the limit (69 deg), out of a 50 deg view into water no ping has shown
-    cfg = ControllerConfig(
-        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
-    )
+    cfg = _config(compiled)
     v = np.array([0.0, 10.0, 0.0])
     far = Q + np.array([[-300.0, 0.0, 0.0]])
     s = situation(v, far, np.zeros(3), goal=Q + np.array([400.0, 0.0, 0.0]), cfg=cfg)
@@ -730,9 +732,7 @@ def test_it_turns_where_the_sonar_looked_while_that_is_safe(compiled):
 def test_with_nothing_safe_in_view_it_turns_out_of_it_rather_than_fall_back(compiled):
     # a disc of radius 40 m, 40 m ahead, fills the 50 deg view: every command the ping
     # looked along meets it, one turned further passes it
-    cfg = ControllerConfig(
-        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
-    )
+    cfg = _config(compiled)
     rng = np.random.default_rng(9)
     a, rho = rng.uniform(0.0, 2.0 * np.pi, 2000), 40.0 * np.sqrt(rng.uniform(size=2000))
     disc = Q + np.column_stack([rho * np.cos(a), np.full(2000, 40.0), rho * np.sin(a)])
@@ -790,9 +790,7 @@ def test_with_nothing_safe_it_falls_back_where_the_sonar_looked(compiled):
     # a point 60 m abeam, widened to 150 m: every command is inside its sphere (unsafe),
     # none comes within r of the point itself; the goal 90 deg to the other side, so the
     # cost turns at the limit, out of a 50 deg view
-    cfg = ControllerConfig(
-        method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
-    )
+    cfg = _config(compiled)
     v = np.array([0.0, 10.0, 0.0])
     abeam = Q + np.array([[-60.0, 0.0, 0.0]])
     side_goal = Q + np.array([400.0, 0.0, 0.0])
