@@ -84,10 +84,13 @@ intrusion into the spheres of radius r itself (unseen water before a widened sph
 never before r): measured, dense ``gap`` × 100 from 76 goals, 0 collisions, 24 timeouts
 to 90, 1, 9 (side flips 6.1 -> 3.6 %), ``static-field`` 99 -> 100, the moving classes ×
 200 with sweep seeds 0 and 1 the same outcomes (1,000; 998, overtaking 5 and 137
-colliding either way), the paper sonar's 1,400 the same outcomes and side flips.
-Measured and not kept: the safe candidates out of view left to that fallback (searching
-only where the sonar looked): dense ``gap`` 87, 0, 13, ``static-field`` 99, and 1 and 3
-collisions in the moving classes (seeds 0, 1).
+colliding either way), the paper sonar's 1,400 the same outcomes and side flips; the
+12 bundled scenarios × seeds 0-19 from 240 to 238 goals (paper-1-dense seeds 2 and 12 time
+out: in the fallback with nothing in view, every candidate unsafe against remembered
+points, it crawls at min_speed without turning back). Measured and not kept: the safe
+candidates out of view left to that fallback (searching only where the sonar looked):
+dense ``gap`` 87, 0, 13, ``static-field`` 99, and 1 and 3 collisions in the moving
+classes (seeds 0, 1).
 
 Without a ping (``Situation.data_age`` > 0) only the slowest speed of the window is a
 candidate: the vehicle slows at the max rate while it flies on aged data, which cannot
