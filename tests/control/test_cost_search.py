@@ -41,6 +41,11 @@ def situation(v, pts, vo, radius=10.0, horizon=80.0, goal=GOAL, cfg=CFG):
     )
 
 
+def _turned(d, v) -> float:
+    """The angle [rad] between decision d's command and the velocity v."""
+    return float(np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v)))
+
+
 def _config(compiled: bool) -> ControllerConfig:
     return ControllerConfig(
         method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
@@ -594,7 +599,7 @@ def test_with_nothing_seen_heading_away_from_the_goal_it_turns_back():
     v = np.array([0.0, -1.2, 0.0])  # slow, the goal is at +y
     d = CostSearch()(situation(v, np.empty((0, 3)), np.zeros(3)))
     assert d.branch == "goal"
-    turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
+    turned = _turned(d, v)
     assert turned == pytest.approx(LIM.max_turn_rate * 1.0)
     assert d.details["chosen"]["safe"] and np.isfinite(d.details["chosen"]["cost"])
 
@@ -605,11 +610,11 @@ def test_with_nothing_seen_it_turns_no_faster_than_a_narrow_sonar_can_look():
     s = dataclasses.replace(situation(v, np.empty((0, 3)), np.zeros(3)), field_of_view=(fov, fov))
     d = CostSearch()(s)
     assert d.branch == "goal"
-    turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
+    turned = _turned(d, v)
     assert turned == pytest.approx(fov / 2) and turned < LIM.max_turn_rate
     wide = dataclasses.replace(s, field_of_view=(np.pi, np.pi))  # the paper's 180 deg
     d = CostSearch()(wide)
-    turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
+    turned = _turned(d, v)
     assert turned == pytest.approx(LIM.max_turn_rate * 1.0)
 
 
@@ -635,7 +640,7 @@ def test_in_free_water_heading_away_from_the_goal_it_turns_back():
     v = np.array([0.0, -1.2, 0.0])  # the goal is at +y
     d = CostSearch()(situation(v, far, np.zeros(3)))
     assert d.branch == "goal"  # Eq. (22): the largest turn toward the goal
-    turned = np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v))
+    turned = _turned(d, v)
     assert turned == pytest.approx(LIM.max_turn_rate * 1.0)
 
 
@@ -704,10 +709,6 @@ def test_looked_at_is_the_sonars_field_of_view_of_this_step():
     assert 2 * s.turn_limit <= wide.horizontal_fov and len(within) > 10
     assert looked_at(s, within).all()
     assert Sonar(wide).in_field_of_view(Q, *yaw_pitch(v), Q + 100.0 * within).all()
-
-
-def _turned(d, v) -> float:
-    return float(np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v)))
 
 
 @pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])

@@ -295,9 +295,10 @@ def goal_speed(s: Situation, window: SpeedWindow, turn: float) -> float:
     away, until the time ran out."""
     g = s.goal - s.position
     beta = angle_between(s.velocity, g)
-    if beta < turn or np.sin(beta) <= 1e-12:  # Eq. (19): straight at it; or behind
+    sin_beta = float(np.sin(beta))
+    if beta < turn or sin_beta <= 1e-12:  # Eq. (19): straight at it; or behind
         return window.high
-    reach = vector_norm(g) * turn / (2.0 * s.dt * np.sin(beta))
+    reach = vector_norm(g) * turn / (2.0 * s.dt * sin_beta)
     return float(np.clip(reach, window.low, window.high))
 
 
@@ -627,12 +628,12 @@ class CostSearch:
         self,
         s: Situation,
         vel: FloatArray,
-        surface: tuple[np.ndarray, np.ndarray, np.ndarray],
+        masks: tuple[np.ndarray, np.ndarray, np.ndarray],
         terms: dict[str, FloatArray],
         cost: FloatArray,
         out: tuple[FloatArray, FloatArray, FloatArray],
     ) -> tuple[int, int]:
-        """The first two candidates by: below the surface, clear of it (``surface`` =
+        """The first two candidates by: below the surface, clear of it (``masks`` =
         wet, under, looked), the intrusion into the spheres of radius r itself (the
         widening for uncertain velocities must not outrank the surfaces the vehicle is
         about to touch), heading where the sonar looked (``looked_at``), then the
@@ -666,7 +667,7 @@ class CostSearch:
             self._cost(s, r, terms, margin, cost)
             return cost[r]
 
-        wet, under, looked = surface
+        wet, under, looked = masks
         stages = (
             lambda r: ~wet[r],
             lambda r: ~under[r],
