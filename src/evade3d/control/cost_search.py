@@ -6,15 +6,16 @@ evaluates one candidate set — every speed of the window (speeding up included)
 and pitch together, and the goal command — and chooses:
 
 1. among the candidates safe over the full horizon (Lemma 1, the same checker as the
-   paper), the one of least cost ``J`` (terms below, each about 0..1);
-2. when none is safe, the one that buys the most time: among those after which the
-   vehicle can still level off below the surface (if any), first the least intrusion
-   within the next ``ESCAPE_STEPS`` steps into the spheres of radius r itself, then
-   into the spheres perception widened for velocity uncertainty (already inside a
-   sphere, receding beats approaching; measured before: in a window, a newly seen
-   face's widened spheres outranked the wall the vehicle then touched), then the
-   latest first predicted conflict (time to enter a widened sphere), then the largest
-   margin, then J.
+   paper), the one of least cost ``J`` (terms below, each about 0..1); the candidates
+   heading into this step's field of view (``looked_at``; all of them for the paper's
+   180° view) first, the others only when none of those is safe;
+2. when none is safe, the one that buys the most time (``CostSearch._rank_unsafe``):
+   among those after which the vehicle can still level off below the surface (if any),
+   first the least intrusion within the next ``ESCAPE_STEPS`` steps into the spheres of
+   radius r itself, then heading where the sonar looked, then the intrusion into the
+   spheres perception widened for velocity uncertainty (already inside a sphere,
+   receding beats approaching), then the latest first predicted conflict (time to
+   enter a widened sphere), then the largest margin, then J.
 
 Cost terms (weights in :class:`CostWeights`):
 
@@ -28,81 +29,28 @@ Cost terms (weights in :class:`CostWeights`):
 - ``depth``: moving away from the designated depth (Sec. 5.3), when one is set;
 - ``side``: passing on the other side than at the previous avoiding step (hysteresis);
 - ``reversal``: turning the other way than at the previous avoiding step (hysteresis on
-  the turn: without it the choice alternated between one grid step right and one left
-  from step to step, where the best heading lay between two); its weight is the turn
-  term's, a reversal costing one more turn at the limit. Measured, paired with and
-  without it (sweep seed 0): side flips 9.4 -> 2.3 % of avoiding steps over 1,000
-  episodes per moving class, 12.5 -> 5.3 % with the dense sonar (200 per class), 15.1
-  -> 7.9 % in ``gap``; collisions 4 -> 6 in 5,000, 8 -> 5 in 1,000 dense, 0 -> 0 in
-  400 ``static-field`` and ``gap``, 0 -> 3 in seeds 0-19 of the bundled dense
-  scenarios (paper-1-dense 13 and 19, paper-2-dense 7); gap timeouts 7 -> 6 of 200;
-- ``watch``: the share of the points of unknown velocity (``Situation.point_unsure``:
-  perception's low confidence, e.g. a track seen in fewer pings than its fit needs)
+  the turn, where the best heading lies between two grid steps); its weight is the
+  turn term's, a reversal costing one more turn at the limit;
+- ``watch``: the share of the points of unknown velocity (``Situation.point_unsure``)
   that the candidate leaves ahead of it but outside the sonar's field of view at the
-  next ping, when the view is known (``Evader.use_sonar``); 0 for the paper's 180° view.
-  With a 50° view the vehicle otherwise turned away from an obstacle seen in two pings
-  as if it were static, and never saw it move. Measured, paired (dense sonar, 200 per
-  moving class): collisions 5 -> 2 in 1,000 with sweep seed 0 and 8 -> 6 with seed 1,
-  side flips 5.3 -> 3.9 % and 5.1 -> 3.9 %; seeds 0-19 of paper-*-dense: 3 -> 1
-  collision. Counting the points that fall behind the candidate too (so the paper
-  sonar's runs change): its ``gap`` class reached the goal in 190-191 of 200 instead
-  of 192, side flips 8.6-9.0 % instead of 8.0 %;
+  next ping, when the view is known (``Evader.use_sonar``); 0 for the paper's 180° view;
 - ``pace``: 1 − s/s_max, the candidate's speed s: where no candidate gains on the goal
-  (along a wall between the vehicle and the goal), progress alone prefers the slowest,
-  which regresses least, and the vehicle crawls along the wall at min_speed until the
-  time runs out (measured, paired: 20 of 200 ``gap`` episodes timed out, 13 with the
-  term; the same 2 collisions, near misses 61 -> 75; the other six classes' 1,200
-  episodes had the same outcomes).
+  (along a wall between the vehicle and the goal), progress alone prefers the slowest.
 
 With no point seen or remembered and the goal command clear of the surface, the goal
 command is taken (the paper's goal-seeking law, Eq. 22), turning at most half the
-sonar's narrower field of view when the controller knows it (``Evader.use_sonar``),
-so that it does not fly into water the sonar has not looked at (measured, seeds 0-19 of
-paper-{1,2,3}-dense, 50° view: 2 of 60 runs collided with the max-rate turn, none with
-this limit). Slow and heading away from the goal, one grid step of turn costs more than
-the progress it gains (~ the sine of the heading error times the speed), so the cost
-alone holds that course for good (measured: ``gap`` episodes drifting at min_speed,
-nothing in view, for 200 s). Where the goal lies inside the circle that turn flies at
-the top of the window, the goal command slows to the speed whose circle reaches it
-(``goal_speed``).
+sonar's narrower field of view when the controller knows it, so that it does not fly
+into water the sonar has not looked at; where the goal lies inside the circle that turn
+flies at the top of the window, the goal command slows to the speed whose circle
+reaches it (``goal_speed``). Without a ping (``Situation.data_age`` > 0) only the
+slowest speed of the window is a candidate: the vehicle slows at the max rate while it
+flies on aged data. A candidate that would end the step above ``min_depth`` (the sea
+surface, z = 0 by default) is never taken while another exists, and one is safe only if
+the vehicle can still level off r below the surface after it. Ties keep the candidate
+order of Algorithms 1-2 (right before left).
 
-Where the sonar looked first: the candidates heading into this step's field of view
-(``looked_at``; all of them for the paper's 180° view) are searched first, the others
-only when none of those is safe. Lemma 1 knows the points that were seen; water that no
-ping has shown counts as free, and a 50° view turning at α·dt = 69° per step flies into
-it. Measured, paired (dense sonar, sweep seed 0, both rules against neither): ``gap`` ×
-100 went from 49 goals, 4 collisions and 47 timeouts to 76, 0 and 24; ``static-field`` ×
-100 from 100 goals to 99 (1 collision, episode 67, at the end of a wander round the goal);
-the five moving classes × 200 from 997 goals, 1 collision and 2 timeouts to 1,000 goals,
-side flips 3.8 -> 2.7 %. The view rule alone: ``gap`` 76, 0, 24, ``static-field`` 100,
-moving 991 goals and 9 timeouts, 7 of them overtaking episodes whose vehicle circled the
-goal (``goal_speed`` came for those). The view rule leaves the paper sonar's runs as
-they were (every candidate is in a 180° view); with both, its sweeps (1,000 per moving
-class, 200 of each class) had the same outcomes and side flips as before. With no
-candidate safe, the fallback ranks heading where the sonar looked right after the
-intrusion into the spheres of radius r itself (unseen water before a widened sphere,
-never before r): measured, dense ``gap`` × 100 from 76 goals, 0 collisions, 24 timeouts
-to 90, 1, 9 (side flips 6.1 -> 3.6 %), ``static-field`` 99 -> 100, the moving classes ×
-200 with sweep seeds 0 and 1 the same outcomes (1,000; 998, overtaking 5 and 137
-colliding either way), the paper sonar's 1,400 the same outcomes and side flips; the
-12 bundled scenarios × seeds 0-19 from 240 to 238 goals (paper-1-dense seeds 2 and 12 time
-out: in the fallback with nothing in view, every candidate unsafe against remembered
-points, it crawls at min_speed without turning back). Measured and not kept: the safe
-candidates out of view left to that fallback (searching only where the sonar looked):
-dense ``gap`` 87, 0, 13, ``static-field`` 99, and 1 and 3 collisions in the moving
-classes (seeds 0, 1).
-
-Without a ping (``Situation.data_age`` > 0) only the slowest speed of the window is a
-candidate: the vehicle slows at the max rate while it flies on aged data, which cannot
-show what came into view since (measured, 30 % of pings missing, ``static-field`` and
-``gap`` episodes 0-19: 7 collisions, 0 with the rule; at full speed 4 missing pings are
-50 m flown blind).
-
-A candidate that would end the step above ``min_depth`` (the sea surface, z = 0 by
-default) is never taken while another exists, and one is safe only if the vehicle can
-still level off r below the surface after it (the surface bounds the water like an
-obstacle). Ties keep the candidate order of
-Algorithms 1-2 (right before left).
+Why each rule is there, and what it was measured against (paired sweeps, the variants
+not kept): docs/evade3d-method.md.
 """
 
 from __future__ import annotations
