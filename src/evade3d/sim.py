@@ -101,6 +101,12 @@ class Episode:
             **self.velocity_errors(),
         }
 
+    def fallback_steps(self) -> int:
+        """Steps at which the method had no command its own test accepts: a branch ending
+        in ``fallback`` (Lemma 1 for ``paper`` and ``evade3d``; ``vo-fallback``,
+        ``dwa-fallback``); 0 for methods without such a test (``none``, ``apf``)."""
+        return sum(str(b).endswith("fallback") for b in self.branch)
+
     def side_flips(self, min_offset: float = 1e-3) -> dict[str, int | float]:
         """Sign changes of the yaw offset (the command's yaw minus the previous one's, rad)
         on consecutive avoiding steps (any branch but the goal commands of Sec. 6)."""

@@ -19,7 +19,7 @@ def test_clopper_pearson_known_values():
         clopper_pearson(3, 2)
 
 
-def _row(method, cls, i, goal, coll, clear=20.0, avoiding=10, flips=0):
+def _row(method, cls, i, goal, coll, clear=20.0, avoiding=10, flips=0, steps=40, fallback=0):
     return {
         "fault": "nominal",
         "method": method,
@@ -33,6 +33,8 @@ def _row(method, cls, i, goal, coll, clear=20.0, avoiding=10, flips=0):
         "limit_violations": 0,
         "avoiding_steps": avoiding,
         "side_flips": flips,
+        "steps": steps,
+        "fallback_steps": fallback,
     }
 
 
@@ -62,3 +64,13 @@ def test_side_flip_rate_is_flips_over_the_groups_avoiding_steps():
     assert get["a"]["side_flip_rate"] == pytest.approx(4 / 40)  # pooled, not a mean of rates
     assert math.isnan(get["b"]["side_flip_rate"])  # no avoiding step: undefined
     assert get["all"]["side_flip_rate"] == pytest.approx(4 / 40)
+
+
+def test_fallback_share_is_fallback_steps_over_the_groups_steps():
+    rows = [_row("paper", "a", 0, True, False, steps=30, fallback=3)]
+    rows += [_row("paper", "a", 1, True, False, steps=10, fallback=7)]
+    rows += [_row("paper", "b", 0, True, False, steps=40, fallback=0)]
+    get = {r["class"]: r for r in summarize(rows, ["paper"], ["a", "b"])}
+    assert get["a"]["fallback_share"] == pytest.approx(10 / 40)  # pooled over steps
+    assert get["b"]["fallback_share"] == 0.0
+    assert get["all"]["fallback_share"] == pytest.approx(10 / 80)

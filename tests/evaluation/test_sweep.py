@@ -55,6 +55,17 @@ def test_columns_and_canonical_order(serial):
     assert keys == expected
 
 
+def test_fallback_steps_count_the_steps_without_an_accepted_command(serial):
+    # none has no test of its own, so never a fallback; paper meets the gap's wall
+    _, episodes = serial
+    head, rows = episodes[0], episodes[1:]
+    col = {c: i for i, c in enumerate(head)}
+    per = [(r[col["method"]], int(r[col["fallback_steps"]]), int(r[col["steps"]])) for r in rows]
+    assert all(k == 0 for m, k, _ in per if m == "none")
+    assert all(0 <= k <= n for _, k, n in per)
+    assert any(k > 0 for m, k, _ in per if m == "paper"), per
+
+
 def test_identical_across_worker_counts(serial, tmp_path):
     assert _outputs(run_sweep(SPEC, workers=2), tmp_path) == serial
 

@@ -81,9 +81,9 @@ def results_markdown(
         add(
             "| method | class | episodes | success | collision | near miss % | timeout % "
             "| median time to goal (s) | median path (m) | limit violations | side flips % "
-            "| risk ratio |"
+            "| fallback steps % | risk ratio |"
         )
-        add("|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|")
+        add("|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
         for r in rows:
             n = r["episodes"]
             succ = _rate_ci(r["successes"], n, r["success_lo"], r["success_hi"])
@@ -93,7 +93,7 @@ def results_markdown(
                 f"| {_pct(r['near_miss_rate'])} | {_pct(r['timeout_rate'])} "
                 f"| {_num(r['median_time_to_goal'])} | {_num(r['median_path_length'])} "
                 f"| {r['limit_violations']} | {_pct(r['side_flip_rate'])} "
-                f"| {_ratio(r['risk_ratio'])} |"
+                f"| {_pct(r['fallback_share'])} | {_ratio(r['risk_ratio'])} |"
             )
     add("")
     add("## Failed episodes")

@@ -45,6 +45,7 @@ RESULT_COLUMNS = (
     "median_path_length",
     "limit_violations",
     "side_flip_rate",
+    "fallback_share",
     "risk_ratio",
 )
 
@@ -125,6 +126,7 @@ def _group(fault: str, method: str, cls: str, rows: Sequence[Mapping[str, Any]])
         "median_path_length": _median([r["path_length"] for r in succ]),
         "limit_violations": int(sum(r["limit_violations"] for r in rows)),
         "side_flip_rate": _side_flip_rate(rows),
+        "fallback_share": _fallback_share(rows),
         "risk_ratio": math.nan,
     }
 
@@ -134,6 +136,13 @@ def _side_flip_rate(rows: Sequence[Mapping[str, Any]]) -> float:
     steps of the group (``Episode.side_flips``); nan without avoiding steps."""
     steps = sum(r["avoiding_steps"] for r in rows)
     return sum(r["side_flips"] for r in rows) / steps if steps else math.nan
+
+
+def _fallback_share(rows: Sequence[Mapping[str, Any]]) -> float:
+    """Steps with no command the method's own test accepts (``Episode.fallback_steps``),
+    over all steps of the group; nan without steps."""
+    steps = sum(r["steps"] for r in rows)
+    return sum(r["fallback_steps"] for r in rows) / steps if steps else math.nan
 
 
 def _risk_ratio(rate: float, rate_none: float | None) -> float | None:

@@ -52,6 +52,7 @@ EPISODE_COLUMNS = (
     "limit_violations",
     "avoiding_steps",
     "side_flips",
+    "fallback_steps",
     "step_p95_ms",
 )
 TIMING_COLUMNS = ("step_p95_ms",)  # vary between runs; excluded from determinism checks
@@ -199,6 +200,7 @@ def run_task(task: Task, root_seed: int, params: EncounterParams | None = None) 
         "limit_violations": int(ep.limit_violation_count.sum()),
         "avoiding_steps": flips["avoiding_steps"],
         "side_flips": flips["side_flips"],
+        "fallback_steps": ep.fallback_steps(),
         "step_p95_ms": float(np.percentile(ep.step_ms, 95)) if len(ep.step_ms) else math.nan,
     }
 
