@@ -178,6 +178,9 @@ def conflict_term(
     """One of ``conflict_times``' results (``term``: "ttc", "margin" or "intrusion"), the
     same values; ``compiled``: from a kernel that computes that one alone."""
     which = _CONFLICT_TERMS.index(term)
+    if term == "margin" and len(points):
+        keep = _may_bound_margin(position, points, radii)
+        points, velocities, radii = points[keep], velocities[keep], radii[keep]
     if not compiled or not len(points) or not len(candidates):
         args = (position, candidates, points, velocities, radii, horizon, escape_time)
         return conflict_times(*args, compiled=compiled)[which]
@@ -192,6 +195,16 @@ def conflict_term(
         out,
     )
     return out
+
+
+def _may_bound_margin(position: FloatArray, points: FloatArray, radii: FloatArray) -> np.ndarray:
+    """(n,) bool: the points that may give some candidate its margin. A point's term is
+    at least −r_j (a distance is never negative), and every candidate's margin is at most
+    min_k (|p_k − q| − r_k), its terms at t = 0: a point whose −r_j is above that (by
+    more than rounding) never is the minimum, so leaving it out changes no margin."""
+    rel = points - position
+    top = float((np.sqrt(np.einsum("nk,nk->n", rel, rel)) - radii).min())
+    return -radii <= top + 1e-9 * (abs(top) + float(radii.max()) + 1.0)
 
 
 def out_of_view(
@@ -273,14 +286,18 @@ def near_term_intrusion(
     compiled: bool = False,
 ) -> FloatArray:
     """``conflict_times``'s intrusion alone, the same values from fewer points: within
-    [0, escape_time] a point is no nearer than |p| − (max|c| + |v_O|)·escape_time, so one
-    farther than its radius by more than a slack far above the rounding of either
-    cannot intrude and is skipped."""
+    [0, escape_time] a point is no nearer than |p| − (max|c| + |v_O|)·escape_time, so it
+    intrudes by at most r minus that; every candidate intrudes by at least max(0, r_k −
+    |p_k|) (at t = 0), so a point that cannot reach that by more than a slack far above
+    the rounding of either is skipped (with the vehicle outside every sphere: those
+    farther than their radius)."""
     p = points - position
     dist = np.sqrt(np.einsum("nk,nk->n", p, p))
     fastest = float(np.sqrt(np.einsum("mk,mk->m", candidates, candidates)).max(initial=0.0))
     reach = (fastest + np.sqrt(np.einsum("nk,nk->n", velocities, velocities))) * escape_time
-    near = dist - reach <= radii + 1e-6 * (dist + reach + radii) + 1e-9
+    least = float((radii - dist).max(initial=0.0)) if len(dist) else 0.0
+    slack = 1e-6 * (dist + reach + radii) + 1e-9
+    near = radii - np.maximum(dist - reach, 0.0) >= max(least, 0.0) - slack
     points, velocities, radii = points[near], velocities[near], radii[near]
     if not compiled:
         return conflict_times(
