@@ -295,9 +295,9 @@ def near_term_intrusion(
     dist = np.sqrt(np.einsum("nk,nk->n", p, p))
     fastest = float(np.sqrt(np.einsum("mk,mk->m", candidates, candidates)).max(initial=0.0))
     reach = (fastest + np.sqrt(np.einsum("nk,nk->n", velocities, velocities))) * escape_time
-    least = float((radii - dist).max(initial=0.0)) if len(dist) else 0.0
+    least = float((radii - dist).max(initial=0.0))  # every candidate's intrusion, at least
     slack = 1e-6 * (dist + reach + radii) + 1e-9
-    near = radii - np.maximum(dist - reach, 0.0) >= max(least, 0.0) - slack
+    near = radii - np.maximum(dist - reach, 0.0) >= least - slack
     points, velocities, radii = points[near], velocities[near], radii[near]
     if not compiled:
         return conflict_times(
