@@ -125,24 +125,19 @@ def _group(fault: str, method: str, cls: str, rows: Sequence[Mapping[str, Any]])
         "median_time_to_goal": _median([r["time_to_goal"] for r in succ]),
         "median_path_length": _median([r["path_length"] for r in succ]),
         "limit_violations": int(sum(r["limit_violations"] for r in rows)),
-        "side_flip_rate": _side_flip_rate(rows),
-        "fallback_share": _fallback_share(rows),
+        # sign changes of the yaw offset on consecutive avoiding steps (Episode.side_flips)
+        "side_flip_rate": _pooled(rows, "side_flips", "avoiding_steps"),
+        # steps with no command the method's own test accepts (Episode.fallback_steps)
+        "fallback_share": _pooled(rows, "fallback_steps", "steps"),
         "risk_ratio": math.nan,
     }
 
 
-def _side_flip_rate(rows: Sequence[Mapping[str, Any]]) -> float:
-    """Sign changes of the yaw offset on consecutive avoiding steps, over all avoiding
-    steps of the group (``Episode.side_flips``); nan without avoiding steps."""
-    steps = sum(r["avoiding_steps"] for r in rows)
-    return sum(r["side_flips"] for r in rows) / steps if steps else math.nan
-
-
-def _fallback_share(rows: Sequence[Mapping[str, Any]]) -> float:
-    """Steps with no command the method's own test accepts (``Episode.fallback_steps``),
-    over all steps of the group; nan without steps."""
-    steps = sum(r["steps"] for r in rows)
-    return sum(r["fallback_steps"] for r in rows) / steps if steps else math.nan
+def _pooled(rows: Sequence[Mapping[str, Any]], part: str, whole: str) -> float:
+    """sum(part) / sum(whole) over the group's episodes (pooled, not a mean of rates);
+    nan where whole sums to 0."""
+    total = sum(r[whole] for r in rows)
+    return sum(r[part] for r in rows) / total if total else math.nan
 
 
 def _risk_ratio(rate: float, rate_none: float | None) -> float | None:
