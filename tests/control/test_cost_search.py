@@ -46,6 +46,12 @@ def _turned(d, v) -> float:
     return float(np.arccos(d.command @ v / np.linalg.norm(d.command) / np.linalg.norm(v)))
 
 
+def _hold_the_vehicle(rng, radii, k: int) -> None:
+    """Grow the first k spheres (points within ±120 m of Q) to 100-250 m, so that some
+    hold the vehicle and bound every other point's terms (the fallback's pruning)."""
+    radii[:k] = rng.uniform(100.0, 250.0, size=k)
+
+
 def _config(compiled: bool) -> ControllerConfig:
     return ControllerConfig(
         method="evade3d", grid=6, implementation="compiled" if compiled else "fast"
@@ -91,8 +97,8 @@ def test_near_term_intrusion_is_conflict_times_intrusion_exactly(compiled):
             c = cands[0]
             along = c - vo[: n // 2]
             pts[: n // 2] = Q + along * 3.0 + radii[: n // 2, None] * rng.normal(size=(n // 2, 3))
-        if trial % 3 == 2:  # grown spheres that hold the vehicle: the others' bound
-            radii[: n // 3] = rng.uniform(100.0, 250.0, size=n // 3)
+        if trial % 3 == 2:
+            _hold_the_vehicle(rng, radii, n // 3)
         want = conflict_times(Q, cands, pts, vo, radii, 80.0, 3.0, compiled=compiled)[2]
         got = near_term_intrusion(Q, cands, pts, vo, radii, 3.0, compiled=compiled)
         np.testing.assert_array_equal(got, want)
@@ -229,8 +235,8 @@ def test_conflict_term_is_that_of_conflict_times_exactly(compiled):
         cands = rng.normal(size=(int(rng.integers(1, 40)), 3)) * 6
         cands[0] = vo[0] if n else cands[0]  # a candidate moving with a point: w = 0
         radii = rng.uniform(3, 12, size=n)
-        if trial % 4 == 3:  # grown spheres that hold the vehicle: the others' bound
-            radii[: n // 4] = rng.uniform(100.0, 250.0, size=n // 4)
+        if trial % 4 == 3:
+            _hold_the_vehicle(rng, radii, n // 4)
         want = conflict_times(Q, cands, pts, vo, radii, 80.0, 3.0, compiled=compiled)
         for term, expected in zip(("ttc", "margin", "intrusion"), want, strict=True):
             got = conflict_term(term, Q, cands, pts, vo, radii, 80.0, 3.0, compiled=compiled)
