@@ -129,10 +129,15 @@ def test_compiled_terms_bound_and_surface_test_are_numpys_exactly():
             bound = search._bound(si, {**terms, "clearance": np.full(len(vel), np.nan)})
             results.append((terms, search._clear_of_surface(si, vel), bound))
         (numpy_terms, numpy_clear, numpy_bound), (compiled_terms, compiled_clear, bound) = results
-        np.testing.assert_array_equal(bound, numpy_bound)
+        # the turn term's arccos: numpy's SIMD one on AVX-512 machines is 1 ulp off libm's
+        # (numba's) at some inputs, 2 after the division (seen on one machine, not on another)
+        np.testing.assert_allclose(bound, numpy_bound, rtol=0.0, atol=1e-15)
         assert list(compiled_terms) == list(numpy_terms)
         for k in numpy_terms:
-            np.testing.assert_array_equal(compiled_terms[k], numpy_terms[k], err_msg=k)
+            if k == "turn":
+                np.testing.assert_array_max_ulp(compiled_terms[k], numpy_terms[k], maxulp=2)
+            else:
+                np.testing.assert_array_equal(compiled_terms[k], numpy_terms[k], err_msg=k)
         np.testing.assert_array_equal(compiled_clear, numpy_clear)
 
 
@@ -812,3 +817,4 @@ def test_with_nothing_safe_it_falls_back_where_the_sonar_looked(compiled):
     fov = np.radians(50.0)
     narrow = CostSearch()(dataclasses.replace(s, field_of_view=(fov, fov)))
     assert narrow.branch == "fallback" and _turned(narrow, v) <= fov / 2 + 1e-9
+
