@@ -77,6 +77,7 @@ def test_evader_in_the_env_reproduces_simulate():
     env = EvasionEnv(sc)
     obs, info = env.reset(seed=2)
     evader = Evader(sc.vehicle, sc.controller, sc.dt, sc.goal.designated_depth)
+    evader.use_sonar(sc.sonar)  # as simulate tells it
     positions, clipped, done, k = [obs["position"]], [], False, 0
     while not done:
         cmd, _ = evader.step(

@@ -138,7 +138,11 @@ def test_obstacle_velocity_reported_from_icp():
 def test_use_sonar_tells_the_perception_and_the_decision_the_field_of_view():
     from evade3d.config import SonarConfig
 
-    narrow = SonarConfig(horizontal_fov_deg=50.0, vertical_fov_deg=40.0)
+    # odd ray counts: a beam on the axis, so the goal command is not turned off the goal
+    # to look past a gap (test_cost_search: blind axis)
+    narrow = SonarConfig(
+        horizontal_fov_deg=50.0, vertical_fov_deg=40.0, horizontal_rays=11, vertical_rays=11
+    )
     ev = Evader()
     ev.use_sonar(narrow)
     assert ev.perception.sonar.config == narrow  # the tracked perception models it

@@ -818,3 +818,41 @@ def test_with_nothing_safe_it_falls_back_where_the_sonar_looked(compiled):
     narrow = CostSearch()(dataclasses.replace(s, field_of_view=(fov, fov)))
     assert narrow.branch == "fallback" and _turned(narrow, v) <= fov / 2 + 1e-9
 
+
+def test_with_nothing_seen_the_goal_command_looks_along_the_goal_past_a_blind_axis():
+    # the paper's sonar has no beam on its axis (10 rays: the nearest at ±9° in yaw and
+    # pitch): the goal command is turned by that gap to either side in turn, so that a
+    # beam looks along the goal direction at every other ping; a sonar with a beam on
+    # its axis (an odd count) flies straight at the goal
+    v = np.array([0.0, 10.0, 0.0])  # heading at the goal
+    paper = SonarConfig()
+    gap = (paper.horizontal_fov / 20, paper.vertical_fov / 20)
+    assert Evader(VEH).axis_gap == (0.0, 0.0)  # not told the sonar: no gap assumed
+    told = Evader(VEH)
+    told.use_sonar(paper)
+    assert told.axis_gap == pytest.approx(gap)
+    odd = Evader(VEH)
+    odd.use_sonar(SonarConfig(horizontal_rays=11, vertical_rays=9))
+    assert odd.axis_gap == (0.0, 0.0)
+    deep, goal = Q + [0.0, 0.0, 40.0], GOAL + [0.0, 0.0, 40.0]  # room to climb by 9°
+    none = np.empty((0, 3))
+    free = make_situation(deep, v, goal, none, none, np.empty(0), LIM, CFG, safety_radius=10.0)
+    s = dataclasses.replace(free, axis_gap=gap, field_of_view=(np.pi, np.pi))
+    goal_yaw, goal_pitch = yaw_pitch(goal - deep)
+    search = CostSearch()
+    turns = []
+    for _ in range(4):
+        d = search(s)
+        assert d.branch == "goal"
+        yaw, pitch = yaw_pitch(d.command)
+        turns.append((yaw - goal_yaw, pitch - goal_pitch))
+        assert not limit_violations(v, d.command, LIM, 1.0)
+    assert np.allclose(turns, [gap, (-gap[0], -gap[1])] * 2)
+    straight = CostSearch()(dataclasses.replace(s, axis_gap=(0.0, 0.0)))
+    assert yaw_pitch(straight.command) == pytest.approx((goal_yaw, goal_pitch))
+    far = np.array([[300.0, 50.0, 50.0]])  # something seen, far off the path
+    seen = make_situation(
+        deep, v, goal, far, np.zeros((1, 3)), np.full(1, 10.0), LIM, CFG, safety_radius=10.0
+    )
+    d = CostSearch()(dataclasses.replace(seen, axis_gap=gap))
+    assert d.branch == "goal" and yaw_pitch(d.command) == pytest.approx((goal_yaw, goal_pitch))

@@ -76,6 +76,7 @@ def test_replay_of_body_frame_clouds_and_child_twist(tmp_path, field_episode):
         sc.vehicle,
         sc.controller,
         designated_depth=sc.goal.designated_depth,
+        sonar=sc.sonar,  # as the simulator tells it
         frames=ros.FrameOptions(enu=True),
     )
     np.testing.assert_allclose(rep.commands, ep.commands, rtol=0, atol=1e-9)

@@ -14,7 +14,7 @@ from evade3d.config import BoxConfig, ControllerConfig, CylinderConfig, SonarCon
 from evade3d.geometry import rot_yaw_pitch as sonar_rotation
 from evade3d.perception.paper import MotionStatus, PaperVelocityEstimator
 from evade3d.perception.segmentation import euclidean_clusters
-from evade3d.perception.tracked import FieldOfView, TrackedPerception, ray_spacing
+from evade3d.perception.tracked import MISSED_TIME, FieldOfView, TrackedPerception, ray_spacing
 from evade3d.perception.tracking import local_normals, nearest
 from evade3d.sim import simulate
 from evade3d.sonar import Sonar
@@ -182,16 +182,18 @@ def test_points_that_leave_the_field_of_view_are_remembered_fail_safe():
     world = World.from_configs(sphere)
     sonar = Sonar(SONAR)
     rng = np.random.default_rng(1)
-    remembered, checked = [], 0
+    remembered, checked, last_seen = [], 0, None
     for k in range(20):
         q = np.array([6.0 * k, 0.0, 10.0])
         ping = sonar.ping(world, q, 0.0, 0.0, float(k), rng)
         seen = perc.update(float(k), q, 0.0, 0.0, ping.points)
         remembered.append(seen.details["remembered_points"])
+        last_seen = k if ping.num_points else last_seen
         if ping.num_points == 0 and seen.details["remembered_points"]:
             n = len(ping.points)
             mem, radii = seen.points[n:], seen.radii[n:]
-            assert not sonar.in_field_of_view(q, 0.0, 0.0, mem).any()
+            if k - last_seen > MISSED_TIME:  # until then a missed track's stay in view too
+                assert not sonar.in_field_of_view(q, 0.0, 0.0, mem).any()
             centre = world.obstacles[0].center_at(float(k))
             off_surface = np.abs(np.linalg.norm(mem - centre, axis=1) - 10.0)
             # the truth inside the widened radius (1.5 m: beam footprint and noise)
@@ -391,3 +393,22 @@ def test_nearest_equals_the_k_d_tree():
             got = nearest(ref, query, k)
             np.testing.assert_array_equal(got[0], want[0])
             np.testing.assert_array_equal(got[1], want[1])
+
+
+def test_a_track_missed_in_view_keeps_its_newest_points_for_the_missed_time():
+    # a sphere between the paper sonar's beams (18° apart: 12 m at 40 m) is in view and
+    # not seen: for MISSED_TIME its track's newest points stand for it, radii grown as
+    # memory's, then in-view points are taken as gone (out-of-view ones are kept longer)
+    perc = TrackedPerception(ControllerConfig(), R, SONAR)
+    q = np.zeros(3)
+    blob = np.array([[40.0, 0.0, 0.0], [40.0, 4.0, 0.0], [40.0, 0.0, 4.0]])  # ahead, in view
+    first = perc.update(0.0, q, 0.0, 0.0, blob)
+    assert first.details["remembered_points"] == 0
+    remembered, radii = [], []
+    for k in range(1, int(MISSED_TIME) + 3):
+        seen = perc.update(float(k), q, 0.0, 0.0, np.empty((0, 3)))
+        remembered.append(seen.details["remembered_points"])
+        radii.append(seen.radii.min() if len(seen.radii) else np.nan)
+    kept = int(MISSED_TIME)
+    assert remembered[:kept] == [len(blob)] * kept and remembered[kept:] == [0, 0]
+    assert np.all(np.diff(radii[:kept]) > 0)  # grown with age, fail-safe

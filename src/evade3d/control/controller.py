@@ -103,6 +103,12 @@ def clean_points(points: ArrayLike) -> tuple[FloatArray, int]:
     return (p[finite] if dropped else p), dropped
 
 
+def axis_gap(fov: float, rays: int) -> float:
+    """Angle [rad] from the sonar's axis to its nearest beam on one axis: half the beam
+    spacing for an even count of rays (no beam on the axis), 0 for an odd count."""
+    return 0.5 * fov / rays if rays % 2 == 0 else 0.0
+
+
 class Evader:
     """The reactive collision-evasion controller.
 
@@ -142,12 +148,17 @@ class Evader:
         self._last_heading: tuple[float, float] | None = None
         self._voxel_hint: float | None = None  # m, the last thinned ping's voxel side
         self.field_of_view: tuple[float, float] | None = None  # rad, set by use_sonar
+        self.axis_gap = (0.0, 0.0)  # rad (yaw, pitch), set by use_sonar (Situation.axis_gap)
 
     def use_sonar(self, sonar: SonarConfig) -> None:
         """Model this sonar: a perception that models it is handed it (beam spacing, field
         of view; it forgets its tracks), and the decision knows the field of view (with
         nothing seen it turns toward the goal no faster than the sonar can look there)."""
         self.field_of_view = (sonar.horizontal_fov, sonar.vertical_fov)
+        self.axis_gap = (
+            axis_gap(sonar.horizontal_fov, sonar.horizontal_rays),
+            axis_gap(sonar.vertical_fov, sonar.vertical_rays),
+        )
         use = getattr(self.perception, "use_sonar", None)
         if use is not None:
             use(sonar)
@@ -249,6 +260,7 @@ class Evader:
             designated_depth=self.designated_depth,
             explain=self.explain,
             field_of_view=self.field_of_view,
+            axis_gap=self.axis_gap,
             data_age=float(seen.details.get("data_age", 0.0)) if missing else 0.0,
             point_unsure=None
             if missing or self.field_of_view is None  # only the watch term asks

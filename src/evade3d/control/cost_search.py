@@ -42,7 +42,10 @@ command is taken (the paper's goal-seeking law, Eq. 22), turning at most half th
 sonar's narrower field of view when the controller knows it, so that it does not fly
 into water the sonar has not looked at; where the goal lies inside the circle that turn
 flies at the top of the window, the goal command slows to the speed whose circle
-reaches it (``goal_speed``). Without a ping (``Situation.data_age`` > 0) only the
+reaches it (``goal_speed``); where the sonar has no beam on its axis (the paper's: the
+nearest 9° off in yaw and pitch, blind to a 5 m sphere beyond 23 m straight ahead), it
+is turned by that gap to either side in turn (``_scan_offset``), so that a beam looks
+along the goal direction at every other ping. Without a ping (``Situation.data_age`` > 0) only the
 slowest speed of the window is a candidate: the vehicle slows at the max rate while it
 flies on aged data. A candidate that would end the step above ``min_depth`` (the sea
 surface, z = 0 by default) is never taken while another exists, and one is safe only if
@@ -71,7 +74,14 @@ from evade3d.control.search import (
     yaw_offsets,
 )
 from evade3d.control.situation import Decision, Situation
-from evade3d.geometry import FloatArray, angle_between, rot_yaw_pitch, vector_norm
+from evade3d.geometry import (
+    FloatArray,
+    angle_between,
+    heading,
+    rot_yaw_pitch,
+    vector_norm,
+    yaw_pitch,
+)
 
 # the per-candidate terms in the order ``CostSearch._command_terms`` returns them
 _TERMS = tuple("progress turn speed_change pace colregs reversal depth side _side".split())
@@ -456,10 +466,12 @@ class CostSearch:
         self.max_representatives = max_representatives
         self._side = 0  # +1 starboard, −1 port, 0 none
         self._turn = 0  # sign of the last avoiding step's yaw offset: +1 right, −1 left
+        self._scan = 1  # side of the sonar's axis the next scanned goal command looks to
 
     def reset(self) -> None:
         self._side = 0
         self._turn = 0
+        self._scan = 1
 
     def candidates(self, s: Situation) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(velocities, yaw offsets, pitch offsets): the goal command first, then the
@@ -471,9 +483,15 @@ class CostSearch:
         speed_values = speeds(window, s.config.grid)
         rot = rot_yaw_pitch(s.psi, s.theta)
         turn = self._goal_turn_limit(s)
+        offset = self._scan_offset(s, turn)
         goal_cmd, _ = goal_command(
-            s.position, s.velocity, s.goal, goal_speed(s, window, turn), turn
+            s.position, s.velocity, s.goal, goal_speed(s, window, turn), turn - sum(offset)
         )
+        if offset != (0.0, 0.0):
+            psi, theta = yaw_pitch(goal_cmd)
+            goal_cmd = vector_norm(goal_cmd) * heading(
+                psi + self._scan * offset[0], theta + self._scan * offset[1]
+            )
         vel = np.empty((1 + len(speed_values) * len(directions.rows), 3))
         vel[0] = goal_cmd
         grid_velocities(rot, speed_values, directions, out=vel[1:])  # grid_candidates' rows
@@ -481,6 +499,19 @@ class CostSearch:
         yaw, pitch = (a.copy() for a in _offsets(s.turn_limit, s.config.grid, len(speed_values)))
         yaw[0] = np.arctan2(body[1], body[0])
         return vel, yaw, pitch
+
+    @staticmethod
+    def _scan_offset(s: Situation, turn: float) -> tuple[float, float]:
+        """(yaw, pitch) [rad] by which the goal command is turned off the goal, to either
+        side in turn, with nothing seen: a sonar with no beam on its axis (the paper's: its
+        nearest beams 9° off in yaw and pitch) is blind straight ahead, where the vehicle
+        goes; turned by that gap, one of its beams looks along the goal direction at every
+        other ping. (0, 0) with something seen, no ping, a sonar with a beam on its axis,
+        or where the turn leaves no room for it."""
+        gap = s.axis_gap
+        if len(s.points) or s.data_age > 0.0 or gap == (0.0, 0.0) or sum(gap) >= turn:
+            return 0.0, 0.0
+        return gap
 
     @staticmethod
     def _goal_turn_limit(s: Situation) -> float:
@@ -542,6 +573,8 @@ class CostSearch:
         if branch == "goal":
             self._side = 0  # not avoiding: forget the side
             self._turn = 0
+            if self._scan_offset(s, self._goal_turn_limit(s)) != (0.0, 0.0):
+                self._scan = -self._scan  # the other side of the axis at the next ping
         else:
             if side != 0:
                 self._side = side  # avoiding: keep passing on this side

@@ -19,7 +19,11 @@ non-collision check uses:
   with no velocity estimate yet has v = 0 and σ = prior along every direction: its
   points stay where they were seen, grown by ``max_obstacle_speed`` × age, never moved
   with a made-up velocity (measured before that: remembered points of a sphere seen by
-  one or two beams 36 m off it). ``coast`` (no ping) grows the same way;
+  one or two beams 36 m off it). ``coast`` (no ping) grows the same way. A track not
+  seen at this ping keeps its newest points in memory for ``MISSED_TIME`` even where
+  they are in view: in view is not in a beam, and a sparse sonar's beams (the paper's
+  18° apart, 12 m at 40 m) miss an obstacle between them (measured: a crossing sphere
+  seen by one beam, lost between beams at the next ping, hit 5 s later);
 * radius r + min(2·σ_n·``track_widen_time``, r), σ_n the track's velocity standard
   deviation along the point's surface normal. That is the stated assumption for low
   confidence: a newly born track (velocity prior σ = max_obstacle_speed / 2 along every
@@ -54,6 +58,7 @@ from evade3d.sonar import Sonar
 
 WIDEN_SIGMAS = 2.0
 LOW_CONFIDENCE_WIDENING = 1.0  # m: points widened more than this are "low confidence"
+MISSED_TIME = 2.0  # s: a track unseen this long keeps its newest points, even in view
 MEMORY_VOXEL = 2.0  # m: memory keeps the newest point per voxel of this size
 
 
@@ -322,6 +327,15 @@ class TrackedPerception:
             counts,
         )
         out = ~self.in_field_of_view(position, psi, theta, world)  # one test per ping
+        seen_now = set(np.unique(ids).tolist())
+        missed = np.array(
+            [
+                i == 0 and tr.id not in seen_now and time - c.time <= MISSED_TIME
+                for tr, cs in past
+                for i, c in enumerate(cs)
+            ]
+        )
+        out |= np.repeat(missed, counts)
         if not out.any():
             return none
         sizes = [sum(len(c.points) for c in cs) for _, cs in past]  # points per track
