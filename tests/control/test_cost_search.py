@@ -834,6 +834,13 @@ def test_with_nothing_seen_the_goal_command_looks_along_the_goal_past_a_blind_ax
     odd = Evader(VEH)
     odd.use_sonar(SonarConfig(horizontal_rays=11, vertical_rays=9))
     assert odd.axis_gap == (0.0, 0.0)
+    dense = Evader(VEH)  # 128 x 128 beams over 50°: 0.2° gaps, a sphere of r seen ahead
+    dense.use_sonar(SonarConfig(horizontal_fov_deg=50.0, vertical_fov_deg=50.0,
+                                horizontal_rays=128, vertical_rays=128))  # fmt: skip
+    assert dense.axis_gap == (0.0, 0.0)
+    short = Evader(VEH)  # the paper's beams, a 40 m range: 40 m x sin 12.7° < 10 m
+    short.use_sonar(SonarConfig(range=40.0))
+    assert short.axis_gap == (0.0, 0.0)
     deep, goal = Q + [0.0, 0.0, 40.0], GOAL + [0.0, 0.0, 40.0]  # room to climb by 9°
     none = np.empty((0, 3))
     free = make_situation(deep, v, goal, none, none, np.empty(0), LIM, CFG, safety_radius=10.0)

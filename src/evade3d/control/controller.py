@@ -7,6 +7,7 @@ Lemma 1 within the vehicle limits (Secs. 5–6).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -155,10 +156,13 @@ class Evader:
         of view; it forgets its tracks), and the decision knows the field of view (with
         nothing seen it turns toward the goal no faster than the sonar can look there)."""
         self.field_of_view = (sonar.horizontal_fov, sonar.vertical_fov)
-        self.axis_gap = (
+        gap = (
             axis_gap(sonar.horizontal_fov, sonar.horizontal_rays),
             axis_gap(sonar.vertical_fov, sonar.vertical_rays),
         )
+        off_axis = math.acos(math.cos(gap[0]) * math.cos(gap[1]))  # to the nearest beam
+        hides = sonar.range * math.sin(off_axis) > self.vehicle.safety_radius
+        self.axis_gap = gap if hides else (0.0, 0.0)  # a sphere of radius r unseen ahead
         use = getattr(self.perception, "use_sonar", None)
         if use is not None:
             use(sonar)

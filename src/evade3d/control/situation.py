@@ -46,7 +46,8 @@ class Situation:
     data_age: float = 0.0  # s: > 0 when no ping came and the points are aged data
     point_unsure: np.ndarray | None = None  # (n,) bool: velocity not known (low confidence)
     axis_gap: tuple[float, float] = (0.0, 0.0)  # rad (yaw, pitch): from the sonar's axis to
-    # its nearest beams where they straddle it (an even count of rays), else 0
+    # its nearest beams where they straddle it (an even count of rays) so far apart that a
+    # sphere of radius r on the axis can go unseen within the sonar's range, else 0
 
 
 @dataclass(frozen=True)
