@@ -412,3 +412,62 @@ def test_a_track_missed_in_view_keeps_its_newest_points_for_the_missed_time():
     kept = int(MISSED_TIME)
     assert remembered[:kept] == [len(blob)] * kept and remembered[kept:] == [0, 0]
     assert np.all(np.diff(radii[:kept]) > 0)  # grown with age, fail-safe
+
+
+def _sampled_sphere(rng, centre, pings, v, radius=5.0, beams=3):
+    """Clouds of ``beams`` points a ping on the near half of a sphere moving at ``v``,
+    at other places each ping (a sparse sonar's samples)."""
+    from evade3d.perception.tracking import Cloud
+
+    clouds = []
+    for k in range(pings):
+        d = rng.normal(size=(beams, 3))
+        d[:, 0] = -np.abs(d[:, 0])  # the side facing a sensor at -x
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        pts = np.asarray(centre) + np.asarray(v) * k + radius * d
+        clouds.append(Cloud(float(k), pts, np.zeros(3)))
+    return clouds
+
+
+def test_a_sparse_track_moves_with_its_centroid_only_when_that_motion_is_significant():
+    # a track no surface model fits (a few beams a ping) gets the straight-line velocity
+    # of its centroids, with their scatter and a sampling bias in its variance; a still
+    # one sampled as sparsely is not moved (measured: a 5.1 m/s cylinder seen by 1-8 beams
+    # for 8 pings, taken as still, collided with; crossing-right-932, paper sonar)
+    from evade3d.perception.tracking import centroid_fit
+
+    rng = np.random.default_rng(3)
+    v = np.array([5.0, 1.5, 0.0])
+    worst_z, found = np.zeros(3), 0
+    for _ in range(50):
+        fit = centroid_fit(_sampled_sphere(rng, (40.0, 0.0, 0.0), 6, v), 2.0, 0.05)
+        if fit is not None:
+            found += 1
+            assert fit.model == "centroid" and fit.directions.shape == (3, 3)
+            worst_z = np.maximum(worst_z, np.abs(fit.velocity - v) / np.sqrt(fit.variances))
+    assert found >= 45  # 5.2 m/s is seen
+    assert np.all(worst_z < 4.0)  # within its stated uncertainty
+    still = [centroid_fit(_sampled_sphere(rng, (40.0, 0.0, 0.0), 6, np.zeros(3)), 2.0, 0.05)
+             for _ in range(200)]  # fmt: skip
+    assert sum(f is not None for f in still) <= 2
+    assert centroid_fit(_sampled_sphere(rng, (40.0, 0.0, 0.0), 3, v), 2.0, 0.05) is None
+
+
+def test_a_sparse_crossing_cylinder_gets_its_velocity_from_its_centroids():
+    # crossing-right 932 of the sweep (seed 0, paper sonar): a 5.6 m cylinder crossing at
+    # 5.4 m/s, seen by 1-8 beams a ping, which no surface model fits; taken as still, the
+    # vehicle turned into its path and collided (measured at b7129a3)
+    from evade3d.evaluation.sweep import Task, episode_scenario
+
+    sc = episode_scenario(Task("nominal", "evade3d", "crossing-right", 932), 0)
+    truth = np.array(sc.obstacles[0].velocity)
+    assert np.linalg.norm(truth) > 5.0
+    ep = simulate(sc, seed=sc.seed)
+    estimated = (ep.points_obstacle == 0) & (ep.points_updates > 0)
+    assert estimated.sum() >= 5
+    v = ep.points_velocity[estimated]
+    speed = np.linalg.norm(truth)
+    along = v @ truth / speed  # the filter's first estimates, shrunk toward its prior 0
+    cosine = along / np.linalg.norm(v, axis=1)
+    assert np.all(along > 0.4 * speed) and np.all(cosine > 0.95), (v, truth)
+    assert ep.reached_goal and not ep.collided
