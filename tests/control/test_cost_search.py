@@ -863,3 +863,18 @@ def test_with_nothing_seen_the_goal_command_looks_along_the_goal_past_a_blind_ax
     )
     d = CostSearch()(dataclasses.replace(seen, axis_gap=gap))
     assert d.branch == "goal" and yaw_pitch(d.command) == pytest.approx((goal_yaw, goal_pitch))
+
+
+def test_a_sphere_hidden_on_the_paper_sonars_axis_is_seen_and_passed():
+    # head-on 335 of the sweep (seed 0, paper sonar): a 5 m sphere on the course, closing
+    # at 14.4 m/s, between the beams 12.7° off the axis; flown straight at the goal it was
+    # never hit before the collision (measured at 8e2886a; paper, vo, apf and none too)
+    from evade3d.evaluation.sweep import Task, episode_scenario
+    from evade3d.sim import simulate
+
+    sc = episode_scenario(Task("nominal", "evade3d", "head-on", 335), 0)
+    assert sc.obstacles[0].shape == "sphere" and sc.obstacles[0].radius < 5.1
+    ep = simulate(sc, seed=sc.seed)
+    seen = np.flatnonzero(np.isfinite(ep.sensed_distance))
+    assert len(seen) and ep.sensed_distance[seen[0]] > 60.0  # seen far enough to turn
+    assert ep.reached_goal and ep.min_clearance > sc.vehicle.safety_radius
