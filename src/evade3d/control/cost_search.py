@@ -45,9 +45,9 @@ flies at the top of the window, the goal command slows to the speed whose circle
 reaches it (``goal_speed``); where the sonar has no beam on its axis (the paper's: the
 nearest 9° off in yaw and pitch, blind to a 5 m sphere beyond 23 m straight ahead), it
 is turned by that gap to either side in turn (``_scan_offset``), so that a beam looks
-along the goal direction at every other ping. Without a ping (``Situation.data_age`` > 0) only the
-slowest speed of the window is a candidate: the vehicle slows at the max rate while it
-flies on aged data. A candidate that would end the step above ``min_depth`` (the sea
+along the goal direction at every other ping. Without a ping (``Situation.data_age`` >
+0) only the slowest speed of the window is a candidate: the vehicle slows at the max
+rate while it flies on aged data. A candidate that would end the step above ``min_depth`` (the sea
 surface, z = 0 by default) is never taken while another exists, and one is safe only if
 the vehicle can still level off r below the surface after it. Ties keep the candidate
 order of Algorithms 1-2 (right before left).

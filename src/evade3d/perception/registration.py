@@ -117,7 +117,8 @@ class VelocityFit:
     velocity : (3,) m/s — meaningful along ``directions`` only.
     directions : (3, r) unit observable directions, r = 0..3.
     variances : (r,) (m/s)² along each of them, σ² / λ from the Hessian.
-    model : "plane" / "planes" / "cylinder" / "sphere" / "point-to-plane" / "point-to-point".
+    model : "plane" / "planes" / "cylinder" / "sphere" / "point-to-plane" / "point-to-point"
+    / "centroid" (``tracking.centroid_fit``).
     scale : m, robust residual scale σ; points : residuals used.
     normals : (n, 3) unit surface normals at the newest cloud's points (for widening).
     """

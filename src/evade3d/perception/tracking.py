@@ -98,7 +98,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from evade3d.perception._validate import FloatArray
-from evade3d.perception.kalman import VelocityKF
+from evade3d.perception.kalman import GATE_CHI2, VelocityKF
 from evade3d.perception.outline import outline_directions
 from evade3d.perception.registration import (
     FIT_SIGMAS,
@@ -128,7 +128,7 @@ KNOWN_UPDATES = 3  # estimates before a track's velocity can be known
 KNOWN_CONFIDENCE = 0.9  # and it within 10 % of the prior std
 GATE_SIGMAS = 3.0
 CENTROID_PINGS = 4  # pings of a track's centroid regression, at least
-CENTROID_CHI2 = 16.27  # χ²(3) at 99.9 %: a centroid motion below it is taken as none
+CENTROID_CHI2 = GATE_CHI2[3]  # χ²(3) at 99.9 %: a centroid motion below it is taken as none
 MIN_OVERLAP = 6  # points in the part both pings could see, at least, to compare there
 BRUTE_FORCE_PAIRS = 65_536  # query × reference points up to which local normals' k-NN is
 # brute force (in the same call as the normals)
@@ -617,8 +617,7 @@ class Tracker:
             # no estimate, or one whose residuals say it does not explain the cloud
             self._centroid_update(tr, history + [cloud], ranges)
             return
-        along = np.abs(fit.directions.T @ fit.velocity) - GATE_SIGMAS * np.sqrt(fit.variances)
-        if (along > cfg.max_speed).any():
+        if _too_fast(fit, cfg.max_speed):
             return  # faster than any obstacle can move: the fit, not the obstacle, is wrong
         tr.last_fit = fit
         tr.clouds[-1].normals = fit.normals
@@ -633,9 +632,7 @@ class Tracker:
         regression of its clouds' centroids on time, if that motion is significant."""
         cfg = self.config
         fit = centroid_fit(window, cfg.ray_spacing * float(np.median(ranges)), cfg.noise)
-        if fit is None:
-            return
-        if (np.abs(fit.velocity) - GATE_SIGMAS * np.sqrt(fit.variances) > cfg.max_speed).any():
+        if fit is None or _too_fast(fit, cfg.max_speed):
             return
         tr.last_fit = fit
         tr.kf.update(fit.velocity, fit.directions, fit.variances * len(window))
@@ -718,6 +715,13 @@ class Tracker:
         target = np.concatenate([tr.now(c, time) for c in history])
         ages = np.concatenate([np.full(len(c.points), time - c.time) for c in history])
         return point_to_plane(pts, target, ages, v, reach, cfg.noise)
+
+
+def _too_fast(fit: VelocityFit, max_speed: float) -> bool:
+    """Faster along an observed direction than any obstacle moves, by more than
+    ``GATE_SIGMAS`` of the fit's standard deviations there."""
+    along = np.abs(fit.directions.T @ fit.velocity) - GATE_SIGMAS * np.sqrt(fit.variances)
+    return bool((along > max_speed).any())
 
 
 def centroid_fit(clouds: list[Cloud], sampling: float, noise: float) -> VelocityFit | None:
