@@ -33,7 +33,7 @@ def test_memory_keeps_the_newest_moved_point_per_voxel_out_of_view():
     )
     newer = _track(1, (0.0, 0.0, 0.0), [(2.0, [[-29.0, 0.2, 0.1], [-50.0, 20.0, 5.0]])])
     perc.tracker.tracks = [older, newer]
-    pts, vel, sig, reach = perc._memory(NOW, np.zeros(3), 0.0, 0.0, np.empty(0))
+    pts, vel, sig, reach = perc._memory(NOW, np.zeros(3), 0.0, 0.0)
 
     # literal: every cloud within the memory time before now, moved on with its track's
     # velocity, out of view; the newest track's newest cloud first, one point per voxel

@@ -198,7 +198,7 @@ class TrackedPerception:
             vel[idx] = tr.velocity
             sigma[idx] = _ping_std(tr.kf, tr.clouds[-1], points[idx])
             updates[idx] = tr.updates
-        mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta, ids)
+        mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta)
         all_pts = np.concatenate([points, mem_pts])
         all_vel = np.concatenate([vel, mem_vel])
         all_sigma = np.concatenate([sigma, mem_sigma])
@@ -300,7 +300,7 @@ class TrackedPerception:
         )
 
     def _memory(
-        self, time: float, position: FloatArray, psi: float, theta: float, ids: np.ndarray
+        self, time: float, position: FloatArray, psi: float, theta: float
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Points of past pings now out of the field of view, moved to ``time``; with
         their velocity, σ_n and the reach [m] added to the radius (module docstring).
@@ -327,7 +327,7 @@ class TrackedPerception:
             counts,
         )
         out = ~self.in_field_of_view(position, psi, theta, world)  # one test per ping
-        seen_now = set(np.unique(ids).tolist())
+        seen_now = {tr.id for tr, _ in self.tracker.seen}
         missed = np.array(
             [
                 i == 0 and tr.id not in seen_now and time - c.time <= MISSED_TIME
