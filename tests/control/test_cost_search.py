@@ -822,7 +822,7 @@ def test_with_nothing_safe_it_falls_back_where_the_sonar_looked(compiled):
 def test_with_nothing_seen_the_goal_command_looks_along_the_goal_past_a_blind_axis():
     # the paper's sonar has no beam on its axis (10 rays: the nearest at ±9° in yaw and
     # pitch): the goal command is turned by that gap to either side in turn, so that a
-    # beam looks along the goal direction at every other ping; a sonar with a beam on
+    # beam looks along the goal direction at every ping; a sonar with a beam on
     # its axis (an odd count) flies straight at the goal
     v = np.array([0.0, 10.0, 0.0])  # heading at the goal
     paper = SonarConfig()

@@ -45,7 +45,8 @@ flies at the top of the window, the goal command slows to the speed whose circle
 reaches it (``goal_speed``); where the sonar has no beam on its axis (the paper's: the
 nearest 9° off in yaw and pitch, blind to a 5 m sphere beyond 23 m straight ahead), it
 is turned by that gap to either side in turn (``_scan_offset``), so that a beam looks
-along the goal direction at every other ping. Without a ping (``Situation.data_age`` >
+along the goal direction at every ping (the one on the other side of the axis each time;
+turning to one side only would curve the path). Without a ping (``Situation.data_age`` >
 0) only the slowest speed of the window is a candidate: the vehicle slows at the max
 rate while it flies on aged data. A candidate that would end the step above ``min_depth`` (the sea
 surface, z = 0 by default) is never taken while another exists, and one is safe only if
@@ -505,9 +506,10 @@ class CostSearch:
         """(yaw, pitch) [rad] by which the goal command is turned off the goal, to either
         side in turn, with nothing seen: a sonar with no beam on its axis (the paper's: its
         nearest beams 9° off in yaw and pitch) is blind straight ahead, where the vehicle
-        goes; turned by that gap, one of its beams looks along the goal direction at every
-        other ping. (0, 0) with something seen, no ping, a sonar with a beam on its axis,
-        or where the turn leaves no room for it."""
+        goes; turned by that gap, one of its beams looks along the goal direction at the
+        next ping (either side in turn: the mean course stays on the goal). (0, 0) with
+        something seen, no ping, a sonar with a beam on its axis, or where the turn leaves
+        no room for it."""
         gap = s.axis_gap
         if len(s.points) or s.data_age > 0.0 or gap == (0.0, 0.0) or sum(gap) >= turn:
             return 0.0, 0.0
