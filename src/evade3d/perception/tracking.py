@@ -263,6 +263,7 @@ class Track:
     time: float  # the filter's time
     clouds: deque[Cloud] = field(default_factory=deque)
     last_fit: VelocityFit | None = None
+    _confidence: tuple = field(default=(None, None, 0.0), repr=False)  # (P, fit, value)
 
     @property
     def last_seen(self) -> float:
@@ -293,12 +294,19 @@ class Track:
     def confidence(self) -> float:
         """1 − (largest velocity std along the last fit's observable directions / prior
         std), in [0, 1]; 0 before any fit. Directions no fit observes are left out:
-        motion along a surface does not move it."""
-        fit = self.last_fit
+        motion along a surface does not move it. Kept until the filter's P or the last
+        fit is replaced (neither is changed in place; asked ~10 times a ping)."""
+        fit, P = self.last_fit, self.kf.P
+        cached_P, cached_fit, value = self._confidence
+        if P is cached_P and fit is cached_fit:
+            return value
         if fit is None or fit.directions.shape[1] == 0:
-            return 0.0
-        std = float(self.kf.std_along(fit.directions.T).max())
-        return min(max(1.0 - std / math.sqrt(self.kf.prior_var), 0.0), 1.0)
+            value = 0.0
+        else:
+            std = float(self.kf.std_along(fit.directions.T).max())
+            value = min(max(1.0 - std / math.sqrt(self.kf.prior_var), 0.0), 1.0)
+        self._confidence = (P, fit, value)
+        return value
 
 
 @dataclass(frozen=True)
