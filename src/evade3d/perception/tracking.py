@@ -639,7 +639,7 @@ class Tracker:
         """A track no model fits (a few beams a ping): its velocity from the straight-line
         regression of its clouds' centroids on time, if that motion is significant."""
         cfg = self.config
-        fit = centroid_fit(window, cfg.ray_spacing * float(np.median(ranges)), cfg.noise)
+        fit = centroid_fit(window, cfg.ray_spacing * median(ranges), cfg.noise)
         if fit is None or _too_fast(fit, cfg.max_speed):
             return
         tr.last_fit = fit
