@@ -95,7 +95,9 @@ def pings(rays: int, count: int, seed: int = 0) -> list:
 
 
 def time_steps(clouds: list, implementation: str, perception: str, warmup: int, rays: int) -> dict:
-    """Run one Evader over ``clouds``; times of the steps after ``warmup``."""
+    """Run one Evader over ``clouds``, warmed up first (``Evader.warm_up``: every kernel
+    loaded, as a vehicle's loop does before its first ping); times of the steps after
+    ``warmup``."""
     import numpy as np
 
     from evade3d.config import ControllerConfig, VehicleConfig
@@ -105,6 +107,7 @@ def time_steps(clouds: list, implementation: str, perception: str, warmup: int, 
         VehicleConfig(), ControllerConfig(implementation=implementation, perception=perception)
     )
     told_the_sonar(evader, rays)
+    evader.warm_up()
     inner = evader.perception.update
     spent: list[float] = []
 
