@@ -97,6 +97,7 @@ class ControllerConfig(Model):
     icp_tolerance: Positive = 1e-4  # m, stop when the transform changes less
     max_obstacle_speed: Positive = 6.0  # m/s
     min_depth: Real | None = 0.0  # m; evade3d method: never command above it (None: no floor)
+    scan_unseen: bool = True  # evade3d method, nothing seen: look past blind axis, view edges
     # perception = "tracked" (perception/tracked.py): per-obstacle tracks
     track_registration: Literal["surface", "point-to-plane", "point-to-point"] = "surface"
     track_memory_time: NonNegative = 10.0  # s, T: points out of view kept, unseen tracks live

@@ -85,6 +85,12 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
         "chooses a command that ends the step above it (the paper's method has no surface); "
         "omit for no floor",
     ),
+    "controller.scan_unseen": (
+        "",
+        "evade3d method, nothing seen: the goal command is turned, to either side in turn, "
+        "so that a beam looks along a blind sonar axis and a narrow view sees the edge of "
+        "the cone of collision courses; false flies straight at the goal",
+    ),
     "controller.track_registration": ("", "perception = tracked: how a track is registered"),
     "controller.track_memory_time": ("s", "T: points out of view are kept, unseen tracks live"),
     "controller.track_static_memory_time": (

@@ -138,12 +138,12 @@ def test_obstacle_velocity_reported_from_icp():
 def test_use_sonar_tells_the_perception_and_the_decision_the_field_of_view():
     from evade3d.config import SonarConfig
 
-    # odd ray counts: a beam on the axis, so the goal command is not turned off the goal
-    # to look past a gap (test_cost_search: blind axis)
+    # without the scan of an unseen goal direction (scan_unseen; test_cost_search: blind
+    # axis, view edge), the turn alone: held to half the narrower view
     narrow = SonarConfig(
         horizontal_fov_deg=50.0, vertical_fov_deg=40.0, horizontal_rays=11, vertical_rays=11
     )
-    ev = Evader()
+    ev = Evader(controller=ControllerConfig(scan_unseen=False))
     ev.use_sonar(narrow)
     assert ev.perception.sonar.config == narrow  # the tracked perception models it
     assert ev.field_of_view == pytest.approx((np.radians(50.0), np.radians(40.0)))

@@ -18,6 +18,7 @@ from evade3d.control.cost_search import (
     near_term_intrusion,
     out_of_view,
     representatives,
+    view_edge_gap,
 )
 from evade3d.control.limits import VehicleLimits, limit_violations
 from evade3d.control.safety import LemmaChecker
@@ -863,6 +864,55 @@ def test_with_nothing_seen_the_goal_command_looks_along_the_goal_past_a_blind_ax
     )
     d = CostSearch()(dataclasses.replace(seen, axis_gap=gap))
     assert d.branch == "goal" and yaw_pitch(d.command) == pytest.approx((goal_yaw, goal_pitch))
+
+
+def test_a_view_narrower_than_the_collision_cone_is_turned_past_its_edge():
+    # an obstacle no faster than V on a collision course lies within asin(V / u) of the
+    # heading, its surface asin(r / range) more at the range: the dense sonar's 25°
+    # half-view misses 28° + 5° at full speed; turned by that gap (at most a quarter of
+    # the goal command's turn), to either side in turn. The paper's 180° view needs none
+    none = np.empty((0, 3))
+    deep, goal = Q + [0.0, 0.0, 40.0], GOAL + [0.0, 0.0, 40.0]
+    u, v_max, r, rng = VEH.max_speed, CFG.max_obstacle_speed, 10.0, 120.0
+    free = make_situation(deep, np.array([0.0, u, 0.0]), goal, none, none, np.empty(0), LIM,
+                          CFG, safety_radius=r)  # fmt: skip
+    view = np.radians(60.0)  # a 30° half-view: 28.1° + 4.8° - 30° = 2.9° each way
+    s = dataclasses.replace(free, field_of_view=(view, view), view_range=rng)
+    want = np.arcsin(v_max / u) + np.arcsin(r / rng) - 0.5 * view
+    assert 0.0 < want < 0.25 * 0.5 * view  # below the cap
+    assert view_edge_gap(s, 0.5 * view) == pytest.approx((want, want))
+    assert view_edge_gap(dataclasses.replace(s, view_range=None), 0.5 * view) == (0.0, 0.0)
+    paper = dataclasses.replace(s, field_of_view=(np.pi, np.pi))
+    assert view_edge_gap(paper, LIM.max_turn_rate) == (0.0, 0.0)
+    slow = dataclasses.replace(s, velocity=np.array([0.0, 0.5 * v_max, 0.0]))
+    assert view_edge_gap(slow, 0.5 * view) == pytest.approx((0.125 * view,) * 2)  # capped
+    goal_yaw, goal_pitch = yaw_pitch(goal - deep)
+    search, turns = CostSearch(), []
+    for _ in range(4):
+        d = search(s)
+        assert d.branch == "goal" and not limit_violations(s.velocity, d.command, LIM, 1.0)
+        yaw, pitch = yaw_pitch(d.command)
+        turns.append((yaw - goal_yaw, pitch - goal_pitch))
+    assert np.allclose(turns, [(want, want), (-want, -want)] * 2)
+    off = dataclasses.replace(s, config=CFG.model_copy(update={"scan_unseen": False}))
+    for plain in (paper, off):
+        straight = CostSearch()(plain)
+        assert yaw_pitch(straight.command) == pytest.approx((goal_yaw, goal_pitch))
+
+
+@pytest.mark.parametrize("episode", [5, 137])
+def test_an_obstacle_forgotten_behind_the_dense_sonars_view_is_seen_again(episode):
+    # overtaking 5 and 137 of the dense sweep, seed 1: a cylinder left behind the 50°
+    # view and forgotten came back at a constant 26-30° off the heading, outside the
+    # 25° half-view, and hit the vehicle unseen (measured before view_edge_gap)
+    from evade3d.evaluation.encounters import EncounterParams
+    from evade3d.evaluation.sweep import Task, episode_scenario
+    from evade3d.sim import simulate
+
+    task = Task("nominal", "evade3d", "overtaking", episode)
+    sc = episode_scenario(task, 1, EncounterParams(sonar="dense"))
+    ep = simulate(sc, seed=sc.seed)
+    assert ep.reached_goal and ep.min_clearance > sc.vehicle.safety_radius
 
 
 def test_a_sphere_hidden_on_the_paper_sonars_axis_is_seen_and_passed():

@@ -150,12 +150,14 @@ class Evader:
         self._voxel_hint: float | None = None  # m, the last thinned ping's voxel side
         self.field_of_view: tuple[float, float] | None = None  # rad, set by use_sonar
         self.axis_gap = (0.0, 0.0)  # rad (yaw, pitch), set by use_sonar (Situation.axis_gap)
+        self.view_range: float | None = None  # m, set by use_sonar
 
     def use_sonar(self, sonar: SonarConfig) -> None:
         """Model this sonar: a perception that models it is handed it (beam spacing, field
         of view; it forgets its tracks), and the decision knows the field of view (with
         nothing seen it turns toward the goal no faster than the sonar can look there)."""
         self.field_of_view = (sonar.horizontal_fov, sonar.vertical_fov)
+        self.view_range = sonar.range
         gap = (
             axis_gap(sonar.horizontal_fov, sonar.horizontal_rays),
             axis_gap(sonar.vertical_fov, sonar.vertical_rays),
@@ -265,6 +267,7 @@ class Evader:
             explain=self.explain,
             field_of_view=self.field_of_view,
             axis_gap=self.axis_gap,
+            view_range=self.view_range,
             data_age=float(seen.details.get("data_age", 0.0)) if missing else 0.0,
             point_unsure=None
             if missing or self.field_of_view is None  # only the watch term asks

@@ -59,6 +59,7 @@ not kept): docs/evade3d-method.md.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
@@ -272,6 +273,25 @@ def goal_speed(s: Situation, window: SpeedWindow, turn: float) -> float:
         return window.high
     reach = vector_norm(g) * turn / (2.0 * s.dt * sin_beta)
     return float(np.clip(reach, window.low, window.high))
+
+
+def view_edge_gap(s: Situation, turn: float) -> tuple[float, float]:
+    """(yaw, pitch) [rad] by which a view narrower than the cone of collision courses
+    must be turned to see its edge, at most a quarter of the goal command's ``turn`` each
+    (the command keeps half of it). An obstacle no faster than V = ``max_obstacle_speed``
+    on a collision course with the vehicle (speed u) lies within asin(V / u) of its
+    heading (90° if u <= V), its surface within asin(r / range) more at the sonar's range:
+    the part of that cone outside half the field of view, on each axis. Traced, dense
+    sonar (50°), sweep seed 1, overtaking 5 and 137: a cylinder left behind the view and
+    forgotten came back at a constant 26-30° off the heading (the cone: 28° + 5°) and hit
+    the vehicle unseen. (0, 0) where the view or the range is not known."""
+    if s.field_of_view is None or s.view_range is None:
+        return 0.0, 0.0
+    u, v_max = vector_norm(s.velocity), s.config.max_obstacle_speed
+    course = math.asin(v_max / u) if u > v_max else 0.5 * math.pi
+    cone = min(course + math.asin(min(s.safety_radius / s.view_range, 1.0)), 0.5 * math.pi)
+    yaw, pitch = (min(max(cone - 0.5 * fov, 0.0), 0.25 * turn) for fov in s.field_of_view)
+    return yaw, pitch
 
 
 def looked_at(s: Situation, vel: FloatArray) -> np.ndarray:
@@ -507,11 +527,15 @@ class CostSearch:
         side in turn, with nothing seen: a sonar with no beam on its axis (the paper's: its
         nearest beams 9° off in yaw and pitch) is blind straight ahead, where the vehicle
         goes; turned by that gap, one of its beams looks along the goal direction at the
-        next ping (either side in turn: the mean course stays on the goal). (0, 0) with
-        something seen, no ping, a sonar with a beam on its axis, or where the turn leaves
-        no room for it."""
-        gap = s.axis_gap
-        if len(s.points) or s.data_age > 0.0 or gap == (0.0, 0.0) or sum(gap) >= turn:
+        next ping (either side in turn: the mean course stays on the goal). A view
+        narrower than the cone of collision courses is turned by ``view_edge_gap`` (the
+        larger of the two on each axis). (0, 0) with something seen, no ping, neither gap,
+        where the turn leaves no room for it, or ``scan_unseen = false``."""
+        if len(s.points) or s.data_age > 0.0 or not s.config.scan_unseen:
+            return 0.0, 0.0
+        edge = view_edge_gap(s, turn)
+        gap = (max(s.axis_gap[0], edge[0]), max(s.axis_gap[1], edge[1]))
+        if gap == (0.0, 0.0) or sum(gap) >= turn:
             return 0.0, 0.0
         return gap
 

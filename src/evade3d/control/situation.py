@@ -48,6 +48,7 @@ class Situation:
     axis_gap: tuple[float, float] = (0.0, 0.0)  # rad (yaw, pitch): from the sonar's axis to
     # its nearest beams where they straddle it (an even count of rays) so far apart that a
     # sphere of radius r on the axis can go unseen within the sonar's range, else 0
+    view_range: float | None = None  # m, the sonar's range, if known (with field_of_view)
 
 
 @dataclass(frozen=True)
