@@ -155,7 +155,8 @@ class Evader:
     def use_sonar(self, sonar: SonarConfig) -> None:
         """Model this sonar: a perception that models it is handed it (beam spacing, field
         of view; it forgets its tracks), and the decision knows the field of view (with
-        nothing seen it turns toward the goal no faster than the sonar can look there)."""
+        nothing seen it turns toward the goal no faster than the sonar can look there),
+        the gap at its axis and its range (``CostSearch._scan_offset``)."""
         self.field_of_view = (sonar.horizontal_fov, sonar.vertical_fov)
         self.view_range = sonar.range
         gap = (

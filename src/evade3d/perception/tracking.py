@@ -263,7 +263,7 @@ class Track:
     time: float  # the filter's time
     clouds: deque[Cloud] = field(default_factory=deque)
     last_fit: VelocityFit | None = None
-    _confidence: tuple = field(default=(None, None, 0.0), repr=False)  # (P, fit, value)
+    _confidence: tuple = field(default=(None, None, 0.0), init=False, repr=False)  # P, fit, value
 
     @property
     def last_seen(self) -> float:
