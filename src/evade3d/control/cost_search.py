@@ -46,7 +46,9 @@ reaches it (``goal_speed``); where the sonar has no beam on its axis (the paper'
 nearest 9° off in yaw and pitch, blind to a 5 m sphere beyond 23 m straight ahead), it
 is turned by that gap to either side in turn (``_scan_offset``), so that a beam looks
 along the goal direction at every ping (the one on the other side of the axis each time;
-turning to one side only would curve the path). Without a ping (``Situation.data_age`` >
+turning to one side only would curve the path); a view narrower than the cone of
+collision courses is turned likewise by the part of the cone outside it
+(``view_edge_gap``; ``scan_unseen = false``: neither). Without a ping (``Situation.data_age`` >
 0) only the slowest speed of the window is a candidate: the vehicle slows at the max
 rate while it flies on aged data. A candidate that would end the step above ``min_depth`` (the sea
 surface, z = 0 by default) is never taken while another exists, and one is safe only if
@@ -494,9 +496,12 @@ class CostSearch:
         self._turn = 0
         self._scan = 1
 
-    def candidates(self, s: Situation) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def candidates(
+        self, s: Situation, offset: tuple[float, float] | None = None
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(velocities, yaw offsets, pitch offsets): the goal command first, then the
-        speed × pitch × yaw grid in the paper's order (θ0 = 0 first, then ±)."""
+        speed × pitch × yaw grid in the paper's order (θ0 = 0 first, then ±). ``offset``:
+        the goal command's scan (``_scan_offset``), when the caller has it already."""
         window = s.window
         if s.data_age > 0.0:  # no ping: slow down at the max rate while blind
             window = SpeedWindow(window.low, window.low, window.recovering)
@@ -504,7 +509,8 @@ class CostSearch:
         speed_values = speeds(window, s.config.grid)
         rot = rot_yaw_pitch(s.psi, s.theta)
         turn = self._goal_turn_limit(s)
-        offset = self._scan_offset(s, turn)
+        if offset is None:
+            offset = self._scan_offset(s, turn)
         goal_cmd, _ = goal_command(
             s.position, s.velocity, s.goal, goal_speed(s, window, turn), turn - sum(offset)
         )
@@ -548,7 +554,8 @@ class CostSearch:
         return min(s.turn_limit, 0.5 * min(s.field_of_view))
 
     def __call__(self, s: Situation) -> Decision:
-        vel, yaw_off, pitch_off = self.candidates(s)
+        scan = self._scan_offset(s, self._goal_turn_limit(s))
+        vel, yaw_off, pitch_off = self.candidates(s, scan)
         n = len(vel)
         compiled = s.config.implementation == "compiled"
         wet = self._below_surface(s, vel)
@@ -599,7 +606,7 @@ class CostSearch:
         if branch == "goal":
             self._side = 0  # not avoiding: forget the side
             self._turn = 0
-            if self._scan_offset(s, self._goal_turn_limit(s)) != (0.0, 0.0):
+            if scan != (0.0, 0.0):
                 self._scan = -self._scan  # the other side of the axis at the next ping
         else:
             if side != 0:
