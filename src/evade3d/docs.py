@@ -105,6 +105,12 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
         "on a track's outline σ_v is also taken along the outline's outward direction "
         "(motion along a face, which its fits cannot observe)",
     ),
+    "controller.min_obstacle_extent": (
+        "m",
+        "the smallest extent of any obstacle (a stated assumption; 0: none): a return "
+        "clustered with no other is dropped as noise where an obstacle this large would "
+        "fill two beams, range × beam spacing ≤ extent / 2 (tracked perception)",
+    ),
 }
 for _shape in ("box", "cylinder", "sphere"):
     FIELD_DOCS[f"obstacles.{_shape}.shape"] = ("", "the shape")

@@ -83,6 +83,18 @@ def test_unknown_class_and_bad_params_raise():
         EncounterParams(min_obstacle_speed=7.0, max_obstacle_speed=6.0)
     with pytest.raises(InputError, match="unknown sonar 'sidescan'; known: paper, dense"):
         EncounterParams(sonar="sidescan")
+    for extent in (-1.0, 10.5, float("nan")):  # the generator's smallest obstacle is 10 m
+        with pytest.raises(InputError, match="min_obstacle_extent"):
+            EncounterParams(min_obstacle_extent=extent)
+
+
+def test_a_stated_smallest_obstacle_reaches_the_controller_and_nothing_else():
+    seq = episode_seeds(0, "gap", 1)[0]
+    stated = generate("gap", seq, EncounterParams(min_obstacle_extent=10.0))
+    plain = generate("gap", seq, P)
+    assert plain.controller.min_obstacle_extent == 0.0
+    assert stated.controller.min_obstacle_extent == 10.0
+    assert stated.model_copy(update={"controller": plain.controller}) == plain
 
 
 def test_dense_sonar_preset_changes_only_the_sonar():

@@ -136,6 +136,7 @@ def test_sweep_command_writes_everything(tmp_path):
         (["--methods", "rrt"], "unknown method 'rrt'"),
         (["--classes", "vortex"], "unknown class 'vortex'"),
         (["--episodes", "0"], "episodes must be >= 1"),
+        (["--min-obstacle-extent", "12"], "min_obstacle_extent = 12.0 m"),
     ],
 )
 def test_sweep_bad_input_exits_2(argv, message, tmp_path, capsys):

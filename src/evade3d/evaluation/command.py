@@ -34,6 +34,14 @@ def register(subparsers) -> None:
         default="paper",
         help="sonar preset: paper (10 x 10 beams, 180 deg) or dense (128 x 128, 50 deg)",
     )
+    p.add_argument(
+        "--min-obstacle-extent",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="tell the controller no obstacle is smaller than M m: clusters of random "
+        "returns too small to be one are dropped as noise (default 0: none dropped)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -52,7 +60,7 @@ def main(args: argparse.Namespace) -> int:
     )
 
     spec = SweepSpec(
-        params=EncounterParams(sonar=args.sonar),
+        params=EncounterParams(sonar=args.sonar, min_obstacle_extent=args.min_obstacle_extent),
         methods=args.methods or tuple(METHODS),
         classes=args.classes or CLASSES,
         episodes=args.episodes,

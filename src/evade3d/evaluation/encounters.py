@@ -91,6 +91,7 @@ class EncounterParams:
     size_range: tuple[float, float] = (10.0, 40.0)  # m, obstacle sizes (radius ×2, edges)
     max_obstacle_speed: float = ControllerConfig().max_obstacle_speed  # m/s
     min_obstacle_speed: float = 1.0  # m/s
+    min_obstacle_extent: float = 0.0  # m, told the controller (0: nothing dropped as noise)
     detection_range: float = SonarConfig().range  # m, the sonar's range
     sonar: str = "paper"  # a key of SONARS: the beams and field of view
     nominal_speed: float = VehicleConfig().max_speed  # m/s, for the collision course
@@ -115,6 +116,11 @@ class EncounterParams:
             raise InputError(f"unknown sonar {self.sonar!r}; known: {', '.join(SONARS)}")
         if self.density < 0.0:
             raise InputError("density must be >= 0")
+        if not 0.0 <= self.min_obstacle_extent <= self.size_range[0]:
+            raise InputError(
+                f"min_obstacle_extent = {self.min_obstacle_extent} m: need 0 <= it <= the "
+                f"smallest obstacle size, size_range[0] = {self.size_range[0]} m"
+            )
 
 
 def episode_seeds(root: int, cls: str, n: int) -> list[np.random.SeedSequence]:
@@ -175,7 +181,11 @@ def generate(
         vehicle=VehicleConfig(position=tuple(start), velocity=(0.0, 6.3, 0.0)),
         goal={"position": tuple(goal)},
         sonar=SonarConfig(range=p.detection_range, **SONARS[p.sonar]),
-        controller=ControllerConfig(method=method, max_obstacle_speed=p.max_obstacle_speed),
+        controller=ControllerConfig(
+            method=method,
+            max_obstacle_speed=p.max_obstacle_speed,
+            min_obstacle_extent=p.min_obstacle_extent,
+        ),
         obstacles=obstacles,
     )
     check_scenario_geometry(cfg, cfg.name)

@@ -1,8 +1,10 @@
 """``perception = "tracked"``: segment, track, and give each point its obstacle's velocity.
 
-Per ping: Euclidean clusters (``segmentation``) → tracks with a constant-velocity
-filter fed by registration against each track's model (``tracking``) → the points the
-non-collision check uses:
+Per ping: Euclidean clusters (``segmentation``) → with a stated smallest obstacle
+(``min_obstacle_extent``), clusters too small to be one dropped as noise
+(``isolated_noise``, counted in ``details["noise_returns"]``) → tracks with a
+constant-velocity filter fed by registration against each track's model (``tracking``)
+→ the points the non-collision check uses:
 
 * every point of the ping, with the velocity of its track;
 * short-term memory: points of the last ``track_memory_time`` seconds
@@ -60,6 +62,7 @@ WIDEN_SIGMAS = 2.0
 LOW_CONFIDENCE_WIDENING = 1.0  # m: points widened more than this are "low confidence"
 MISSED_TIME = 2.0  # s: a track unseen this long keeps its newest points, even in view
 MEMORY_VOXEL = 2.0  # m: memory keeps the newest point per voxel of this size
+NOISE_SUPPORT = 2  # returns of its cluster around a return, at least (``isolated_noise``)
 
 
 def ray_spacing(config: SonarConfig) -> float:
@@ -112,6 +115,72 @@ def _first_per_voxel(points: FloatArray, voxel: float) -> np.ndarray:
     span = cell.max(axis=0) + 1
     key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
     return np.unique(key, return_index=True)[1]
+
+
+def isolated_noise(
+    points: FloatArray,
+    sensor: FloatArray,
+    labels: np.ndarray,
+    beams: BeamGrid,
+    ray_spacing: float,
+    extent: float,
+) -> np.ndarray | None:
+    """(n,) bool, the returns kept; None if all are. With a smallest obstacle extent L >
+    0 (``min_obstacle_extent``), the returns of a cluster none of whose returns has
+    ``NOISE_SUPPORT`` returns of the cluster in the 8 beams around it (or in its own beam)
+    are noise where any obstacle shows a 2 × 2 block of beams, range · Δα <= L / (2√2) (a
+    silhouette holding a disc of diameter L holds a square of side L/√2, two beam
+    spacings; each return of the block has three of the others around it); a cluster
+    with such a return is kept whole. The view's edge cuts a silhouette (an obstacle
+    coming into view may show one corner beam first, then more at the next ping); keeping
+    every cluster in the outermost beams was measured worse: ~5 random returns a ping
+    there, 0 of 70 dense outlier episodes reached the goal. Also measured worse, as the
+    rule: a return alone in its cluster (close to the sonar every beam is within the
+    clustering floor of every other, and random returns join), or one with fewer than
+    two neighbours dropped alone (the oblique rule joins neighbouring beams up to
+    ``OBLIQUE_MAX`` apart: ~3 random pairs a ping at 1 % outlier beams, each a track of
+    unknown velocity, all 10 gap episodes timed out)."""
+    n = len(points)
+    if extent <= 0.0 or not n:
+        return None
+    rows, cols = beams.rows, beams.cols
+    row, col = np.divmod(beams.cell, cols)
+    key = beams.cell * (int(labels.max()) + 1) + labels  # a beam's returns of one cluster
+    _, of_key, count = np.unique(key, return_inverse=True, return_counts=True)
+    support = count[of_key] - 1
+    owner = np.full(rows * cols, -1, dtype=np.int64)
+    owner[beams.cell] = np.arange(n)  # a beam's last return stands for it
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            r, c = row + dr, col + dc
+            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols) & ((dr != 0) | (dc != 0))
+            j = owner[np.where(inside, r * cols + c, 0)]
+            support += inside & (j >= 0) & (labels[np.maximum(j, 0)] == labels)
+    strong = np.zeros(int(labels.max()) + 1, dtype=bool)
+    strong[labels[support >= NOISE_SUPPORT]] = True
+    weak = np.flatnonzero(~strong[labels])  # a cluster with one such return is kept whole
+    reach = row_norms(points[weak] - sensor) * ray_spacing
+    noise = weak[reach <= extent / (2.0 * np.sqrt(2.0))]
+    if not len(noise):
+        return None
+    kept = np.ones(n, dtype=bool)
+    kept[noise] = False
+    return kept
+
+
+def _renumbered(labels: np.ndarray) -> tuple[np.ndarray, int]:
+    """Cluster labels 0..k-1 again, in the same order, after whole clusters are gone."""
+    present, labels = np.unique(labels, return_inverse=True)
+    return labels.astype(np.int64), len(present)
+
+
+def _per_ping_point(values: np.ndarray, kept: np.ndarray | None, fill) -> np.ndarray:
+    """``values`` of the kept returns spread back over the ping's, ``fill`` elsewhere."""
+    if kept is None:
+        return values
+    out = np.full((len(kept), *values.shape[1:]), fill, dtype=values.dtype)
+    out[kept] = values
+    return out
 
 
 class FieldOfView:
@@ -187,7 +256,14 @@ class TrackedPerception:
     ) -> Perceived:
         self._last_time = float(time)
         beams = BeamGrid.of_points(self.sonar.config, points, position, psi, theta)
-        labels, k = euclidean_clusters(points, position, self.tracker.config.ray_spacing, beams)
+        spacing = self.tracker.config.ray_spacing
+        labels, k = euclidean_clusters(points, position, spacing, beams)
+        ping = points
+        extent = self.config.min_obstacle_extent
+        kept = isolated_noise(points, position, labels, beams, spacing, extent)
+        if kept is not None:  # ``min_obstacle_extent``: lone returns dropped as noise
+            points = points[kept]
+            labels, k = _renumbered(labels[kept])
         ids = self.tracker.step(time, position, points, labels, k, pose=(psi, theta))
         tracks = {tr.id: tr for tr in self.tracker.tracks}
         n = len(points)
@@ -198,6 +274,7 @@ class TrackedPerception:
             vel[idx] = tr.velocity
             sigma[idx] = _ping_std(tr.kf, tr.clouds[-1], points[idx])
             updates[idx] = tr.updates
+        dropped = len(ping) - n
         mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta)
         all_pts = np.concatenate([points, mem_pts])
         all_vel = np.concatenate([vel, mem_vel])
@@ -209,10 +286,13 @@ class TrackedPerception:
         low = int(np.count_nonzero(widen > LOW_CONFIDENCE_WIDENING))
         summary = vel[np.argmin(row_norms(points - position))] if n else np.zeros(3)
         status = f"tracked: {len(tracks)} tracks, {len(mem_pts)} remembered, {low} widened"
+        if dropped:
+            status += f", {dropped} lone returns dropped as noise"
         details = {
             "tracks": len(tracks),
             "remembered_points": len(mem_pts),
             "widened_points": low,
+            "noise_returns": dropped,  # ``min_obstacle_extent``'s lone returns
             "max_widening": float(widen.max()) if len(widen) else 0.0,
             "assumption": (
                 "points of low-confidence tracks: radius r + min(2σ_n·"
@@ -223,9 +303,10 @@ class TrackedPerception:
                 f"{self.config.max_obstacle_speed:g} m/s) × age; a track without estimate "
                 "is not moved"
             ),
-            "point_velocities": vel,  # (n, 3) per input point, for evaluation
-            "point_track_updates": updates,  # (n,) registrations fused by its track
-            "point_track_ids": ids,
+            # per point of the ping, for evaluation (a dropped return: 0, 0 and -1)
+            "point_velocities": _per_ping_point(vel, kept, 0.0),  # (n, 3)
+            "point_track_updates": _per_ping_point(updates, kept, 0),  # (n,) fits of its track
+            "point_track_ids": _per_ping_point(ids, kept, -1),
             "track_states": {
                 tr.id: (tr.velocity.copy(), tr.velocity_covariance.copy(), tr.confidence())
                 for tr in tracks.values()
