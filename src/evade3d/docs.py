@@ -107,9 +107,10 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
     ),
     "controller.min_obstacle_extent": (
         "m",
-        "the smallest extent of any obstacle (a stated assumption; 0: none): a return "
-        "clustered with no other is dropped as noise where an obstacle this large would "
-        "fill two beams, range × beam spacing ≤ extent / 2 (tracked perception)",
+        "the smallest extent of any obstacle (a stated assumption; 0: none): where such an "
+        "obstacle shows a 2 × 2 block of beams (range × beam spacing ≤ extent / (2√2)), a "
+        "cluster with no return that has two of its cluster around it is dropped as noise "
+        "(tracked perception)",
     ),
 }
 for _shape in ("box", "cylinder", "sphere"):

@@ -131,32 +131,31 @@ def isolated_noise(
     are noise where any obstacle shows a 2 × 2 block of beams, range · Δα <= L / (2√2) (a
     silhouette holding a disc of diameter L holds a square of side L/√2, two beam
     spacings; each return of the block has three of the others around it); a cluster
-    with such a return is kept whole. The view's edge cuts a silhouette (an obstacle
-    coming into view may show one corner beam first, then more at the next ping); keeping
-    every cluster in the outermost beams was measured worse: ~5 random returns a ping
-    there, 0 of 70 dense outlier episodes reached the goal. Also measured worse, as the
-    rule: a return alone in its cluster (close to the sonar every beam is within the
-    clustering floor of every other, and random returns join), or one with fewer than
-    two neighbours dropped alone (the oblique rule joins neighbouring beams up to
-    ``OBLIQUE_MAX`` apart: ~3 random pairs a ping at 1 % outlier beams, each a track of
-    unknown velocity, all 10 gap episodes timed out)."""
+    with such a return is kept whole. Measured worse as the rule (dense sonar, 1 % outlier
+    beams, 70 stress episodes, goals / collisions / timeouts; docs/reliability.md): a
+    return alone in its cluster dropped, 6 / 2 / 62 (close to the sonar every beam is
+    within the clustering floor of every other, and random returns there join); one with
+    no neighbour of its cluster, 59 / 0 / 11 (the oblique rule joins neighbouring beams
+    up to ``OBLIQUE_MAX`` apart: ~3 random pairs a ping, all 10 gap episodes timed out);
+    each return with fewer than two dropped alone, 69 / 0 / 1, but real clusters lose
+    their edges; clusters on the view's outermost beams kept (where an obstacle coming
+    into view shows a sliver first), 0 / 4 / 66."""
     n = len(points)
     if extent <= 0.0 or not n:
         return None
-    rows, cols = beams.rows, beams.cols
+    rows, cols, k = beams.rows, beams.cols, int(labels.max()) + 1
     row, col = np.divmod(beams.cell, cols)
-    key = beams.cell * (int(labels.max()) + 1) + labels  # a beam's returns of one cluster
+    key = beams.cell * k + labels  # a beam's returns of one cluster
     _, of_key, count = np.unique(key, return_inverse=True, return_counts=True)
     support = count[of_key] - 1
     owner = np.full(rows * cols, -1, dtype=np.int64)
     owner[beams.cell] = np.arange(n)  # a beam's last return stands for it
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            r, c = row + dr, col + dc
-            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols) & ((dr != 0) | (dc != 0))
-            j = owner[np.where(inside, r * cols + c, 0)]
-            support += inside & (j >= 0) & (labels[np.maximum(j, 0)] == labels)
-    strong = np.zeros(int(labels.max()) + 1, dtype=bool)
+    for dr, dc in ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)):
+        r, c = row + dr, col + dc
+        inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+        j = owner[np.where(inside, r * cols + c, 0)]
+        support += inside & (j >= 0) & (labels[np.maximum(j, 0)] == labels)
+    strong = np.zeros(k, dtype=bool)
     strong[labels[support >= NOISE_SUPPORT]] = True
     weak = np.flatnonzero(~strong[labels])  # a cluster with one such return is kept whole
     reach = row_norms(points[weak] - sensor) * ray_spacing
@@ -258,7 +257,6 @@ class TrackedPerception:
         beams = BeamGrid.of_points(self.sonar.config, points, position, psi, theta)
         spacing = self.tracker.config.ray_spacing
         labels, k = euclidean_clusters(points, position, spacing, beams)
-        ping = points
         extent = self.config.min_obstacle_extent
         kept = isolated_noise(points, position, labels, beams, spacing, extent)
         if kept is not None:  # ``min_obstacle_extent``: lone returns dropped as noise
@@ -274,7 +272,7 @@ class TrackedPerception:
             vel[idx] = tr.velocity
             sigma[idx] = _ping_std(tr.kf, tr.clouds[-1], points[idx])
             updates[idx] = tr.updates
-        dropped = len(ping) - n
+        dropped = 0 if kept is None else len(kept) - n
         mem_pts, mem_vel, mem_sigma, mem_reach = self._memory(time, position, psi, theta)
         all_pts = np.concatenate([points, mem_pts])
         all_vel = np.concatenate([vel, mem_vel])
