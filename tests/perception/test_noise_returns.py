@@ -30,7 +30,7 @@ def _grid_points(cells, ranges):
     rows, cols = DENSE.vertical_rays, DENSE.horizontal_rays
     az = ((cells[:, 1] + 0.5) / cols - 0.5) * DENSE.horizontal_fov
     el = ((cells[:, 0] + 0.5) / rows - 0.5) * DENSE.vertical_fov
-    # body x east (+y), y right (+x... the sonar's azimuth), z down: NED, yaw pi/2
+    # body frame at yaw pi/2 (NED): x ahead = world +y, y to starboard = world -x, z down
     body = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), -np.sin(el)], axis=1)
     world = np.stack([-body[:, 1], body[:, 0], body[:, 2]], axis=1)
     return Q + world * np.asarray(ranges, dtype=float)[:, None]
@@ -74,7 +74,7 @@ def test_nothing_is_dropped_without_a_stated_extent_or_beyond_its_range():
 
 
 @pytest.mark.parametrize("seed", range(20))
-def test_an_obstacle_of_the_stated_extent_keeps_a_block_of_its_returns(seed):
+def test_an_obstacle_of_the_stated_extent_is_never_dropped_whole(seed):
     # a sphere of diameter L = 2 m anywhere in the view out to the range (at 120 m the
     # beams are 0.82 m apart, the rule holds to 2 / (2 sqrt 2 * 0.0068) = 104 m), seen with
     # the sonar's noise and detection rate 0.95: what is dropped is never all of it
