@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from evade3d.config import ControllerConfig, SonarConfig, SphereConfig
-from evade3d.perception.segmentation import BeamGrid, euclidean_clusters
-from evade3d.perception.tracked import TrackedPerception, isolated_noise, ray_spacing
+from evade3d.perception.segmentation import BeamGrid, euclidean_clusters, isolated_noise
+from evade3d.perception.tracked import TrackedPerception, ray_spacing
 from evade3d.sonar import Sonar
 from evade3d.world import World
 

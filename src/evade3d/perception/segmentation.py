@@ -83,6 +83,7 @@ NEIGHBOUR_SPACINGS = 2.5  # beams this many spacings apart are neighbours (modul
 OBLIQUE_BETA = np.deg2rad(10.0)  # rad: surfaces up to 80° off normal incidence
 OBLIQUE_MAX = 5.0  # m: the oblique rule joins no points farther apart
 OBLIQUE_NEIGHBOURS = 8  # nearest directions searched per point
+NOISE_SUPPORT = 2  # returns of its cluster around a return, at least (``isolated_noise``)
 BRUTE_FORCE_POINTS = 256  # points up to which the pairs within d are found by brute force
 
 
@@ -329,6 +330,62 @@ def grid_neighbours(beams: BeamGrid) -> tuple[NDArray[np.int64], NDArray[np.int6
     from evade3d.perception import _kernels  # numba: imported on first use only
 
     return _kernels.beam_pairs(_checked_cells(beams), beams.rows, beams.cols)
+
+
+def isolated_noise(
+    points: FloatArray,
+    sensor: FloatArray,
+    labels: np.ndarray,
+    beams: BeamGrid,
+    ray_spacing: float,
+    extent: float,
+) -> np.ndarray | None:
+    """(n,) bool, the returns kept; None if all are. With a smallest obstacle extent L >
+    0 (``min_obstacle_extent``), the returns of a cluster none of whose returns has
+    ``NOISE_SUPPORT`` returns of the cluster in the 8 beams around it (or in its own beam)
+    are noise where any obstacle shows a 2 × 2 block of beams, range · Δα <= L / (2√2) (a
+    silhouette holding a disc of diameter L holds a square of side L/√2, two beam
+    spacings; each return of the block has three of the others around it); a cluster
+    with such a return is kept whole. Measured worse as the rule (dense sonar, 1 % outlier
+    beams, 70 stress episodes, goals / collisions / timeouts; docs/reliability.md): a
+    return alone in its cluster dropped, 6 / 2 / 62 (close to the sonar every beam is
+    within the clustering floor of every other, and random returns there join); one with
+    no neighbour of its cluster, 59 / 0 / 11 (the oblique rule joins neighbouring beams
+    up to ``OBLIQUE_MAX`` apart: ~3 random pairs a ping, all 10 gap episodes timed out);
+    each return with fewer than two dropped alone, 69 / 0 / 1, but real clusters lose
+    their edges; clusters on the view's outermost beams kept (where an obstacle coming
+    into view shows a sliver first), 0 / 4 / 66."""
+    n = len(points)
+    if extent <= 0.0 or not n:
+        return None
+    rows, cols, k = beams.rows, beams.cols, int(labels.max()) + 1
+    row, col = np.divmod(beams.cell, cols)
+    key = beams.cell * k + labels  # a beam's returns of one cluster
+    _, of_key, count = np.unique(key, return_inverse=True, return_counts=True)
+    support = count[of_key] - 1
+    owner = np.full(rows * cols, -1, dtype=np.int64)  # not grid_neighbours: no skipped beam
+    owner[beams.cell] = np.arange(n)  # a beam's last return stands for it
+    for dr, dc in ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)):
+        r, c = row + dr, col + dc
+        inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+        j = owner[np.where(inside, r * cols + c, 0)]
+        support += inside & (j >= 0) & (labels[np.maximum(j, 0)] == labels)
+    strong = np.zeros(k, dtype=bool)
+    strong[labels[support >= NOISE_SUPPORT]] = True
+    weak = np.flatnonzero(~strong[labels])  # a cluster with one such return is kept whole
+    reach = row_norms(points[weak] - sensor) * ray_spacing
+    noise = weak[reach <= extent / (2.0 * np.sqrt(2.0))]
+    if not len(noise):
+        return None
+    kept = np.ones(n, dtype=bool)
+    kept[noise] = False
+    return kept
+
+
+def renumbered(labels: np.ndarray) -> tuple[np.ndarray, int]:
+    """Cluster labels 0..k-1 again, in the same order, after whole clusters are gone."""
+    present, labels = np.unique(labels, return_inverse=True)
+    return labels.astype(np.int64), len(present)
 
 
 def _components(

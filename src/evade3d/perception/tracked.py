@@ -2,7 +2,7 @@
 
 Per ping: Euclidean clusters (``segmentation``) → with a stated smallest obstacle
 (``min_obstacle_extent``), clusters too small to be one dropped as noise
-(``isolated_noise``, counted in ``details["noise_returns"]``) → tracks with a
+(``segmentation.isolated_noise``, counted in ``details["noise_returns"]``) → tracks with a
 constant-velocity filter fed by registration against each track's model (``tracking``)
 → the points the non-collision check uses:
 
@@ -54,7 +54,13 @@ from evade3d.perception._validate import FloatArray
 from evade3d.perception.base import Perceived
 from evade3d.perception.kalman import VelocityKF
 from evade3d.perception.registration import row_norms, unit_rows
-from evade3d.perception.segmentation import BeamGrid, body_rotation, euclidean_clusters
+from evade3d.perception.segmentation import (
+    BeamGrid,
+    body_rotation,
+    euclidean_clusters,
+    isolated_noise,
+    renumbered,
+)
 from evade3d.perception.tracking import Cloud, Tracker, TrackerConfig, nearest, pieces, thin
 from evade3d.sonar import Sonar
 
@@ -62,7 +68,6 @@ WIDEN_SIGMAS = 2.0
 LOW_CONFIDENCE_WIDENING = 1.0  # m: points widened more than this are "low confidence"
 MISSED_TIME = 2.0  # s: a track unseen this long keeps its newest points, even in view
 MEMORY_VOXEL = 2.0  # m: memory keeps the newest point per voxel of this size
-NOISE_SUPPORT = 2  # returns of its cluster around a return, at least (``isolated_noise``)
 
 
 def ray_spacing(config: SonarConfig) -> float:
@@ -115,62 +120,6 @@ def _first_per_voxel(points: FloatArray, voxel: float) -> np.ndarray:
     span = cell.max(axis=0) + 1
     key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
     return np.unique(key, return_index=True)[1]
-
-
-def isolated_noise(
-    points: FloatArray,
-    sensor: FloatArray,
-    labels: np.ndarray,
-    beams: BeamGrid,
-    ray_spacing: float,
-    extent: float,
-) -> np.ndarray | None:
-    """(n,) bool, the returns kept; None if all are. With a smallest obstacle extent L >
-    0 (``min_obstacle_extent``), the returns of a cluster none of whose returns has
-    ``NOISE_SUPPORT`` returns of the cluster in the 8 beams around it (or in its own beam)
-    are noise where any obstacle shows a 2 × 2 block of beams, range · Δα <= L / (2√2) (a
-    silhouette holding a disc of diameter L holds a square of side L/√2, two beam
-    spacings; each return of the block has three of the others around it); a cluster
-    with such a return is kept whole. Measured worse as the rule (dense sonar, 1 % outlier
-    beams, 70 stress episodes, goals / collisions / timeouts; docs/reliability.md): a
-    return alone in its cluster dropped, 6 / 2 / 62 (close to the sonar every beam is
-    within the clustering floor of every other, and random returns there join); one with
-    no neighbour of its cluster, 59 / 0 / 11 (the oblique rule joins neighbouring beams
-    up to ``OBLIQUE_MAX`` apart: ~3 random pairs a ping, all 10 gap episodes timed out);
-    each return with fewer than two dropped alone, 69 / 0 / 1, but real clusters lose
-    their edges; clusters on the view's outermost beams kept (where an obstacle coming
-    into view shows a sliver first), 0 / 4 / 66."""
-    n = len(points)
-    if extent <= 0.0 or not n:
-        return None
-    rows, cols, k = beams.rows, beams.cols, int(labels.max()) + 1
-    row, col = np.divmod(beams.cell, cols)
-    key = beams.cell * k + labels  # a beam's returns of one cluster
-    _, of_key, count = np.unique(key, return_inverse=True, return_counts=True)
-    support = count[of_key] - 1
-    owner = np.full(rows * cols, -1, dtype=np.int64)
-    owner[beams.cell] = np.arange(n)  # a beam's last return stands for it
-    for dr, dc in ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)):
-        r, c = row + dr, col + dc
-        inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-        j = owner[np.where(inside, r * cols + c, 0)]
-        support += inside & (j >= 0) & (labels[np.maximum(j, 0)] == labels)
-    strong = np.zeros(k, dtype=bool)
-    strong[labels[support >= NOISE_SUPPORT]] = True
-    weak = np.flatnonzero(~strong[labels])  # a cluster with one such return is kept whole
-    reach = row_norms(points[weak] - sensor) * ray_spacing
-    noise = weak[reach <= extent / (2.0 * np.sqrt(2.0))]
-    if not len(noise):
-        return None
-    kept = np.ones(n, dtype=bool)
-    kept[noise] = False
-    return kept
-
-
-def _renumbered(labels: np.ndarray) -> tuple[np.ndarray, int]:
-    """Cluster labels 0..k-1 again, in the same order, after whole clusters are gone."""
-    present, labels = np.unique(labels, return_inverse=True)
-    return labels.astype(np.int64), len(present)
 
 
 def _per_ping_point(values: np.ndarray, kept: np.ndarray | None, fill) -> np.ndarray:
@@ -261,7 +210,7 @@ class TrackedPerception:
         kept = isolated_noise(points, position, labels, beams, spacing, extent)
         if kept is not None:  # ``min_obstacle_extent``: lone returns dropped as noise
             points = points[kept]
-            labels, k = _renumbered(labels[kept])
+            labels, k = renumbered(labels[kept])
         ids = self.tracker.step(time, position, points, labels, k, pose=(psi, theta))
         tracks = {tr.id: tr for tr in self.tracker.tracks}
         n = len(points)
