@@ -35,6 +35,7 @@ import tomli_w
 from pydantic import BaseModel, ValidationError
 
 from evade3d.config import (
+    ControllerConfig,
     ScenarioConfig,
 )
 from evade3d.errors import ScenarioError
@@ -43,6 +44,7 @@ from evade3d.world import ObstacleConfig, obstacle_from_config
 __all__ = [
     "MAX_FILE_BYTES",
     "check_scenario_geometry",
+    "controller_config",
     "dump_scenario",
     "load_scenario",
     "parse_scenario",
@@ -282,8 +284,18 @@ def _key_near_line(lines: Sequence[str], lineno: int) -> str:
 # ---------------------------------------------------------------------------
 
 
-def _validation_error(exc: ValidationError, path: str) -> ScenarioError:
-    errors = exc.errors(include_url=False)
+def controller_config(keys: Mapping[str, Any], source: str) -> ControllerConfig:
+    """A ``[controller]`` table given as ``keys`` (TOML-shaped values), validated as in a
+    scenario file: a bad key or value is a :class:`ScenarioError` naming ``source`` and
+    ``controller.KEY``, with the scenario's hints (did you mean, the bound)."""
+    try:
+        return ControllerConfig.model_validate(dict(keys))
+    except ValidationError as exc:
+        raise _validation_error(exc, source, ("controller",)) from None
+
+
+def _validation_error(exc: ValidationError, path: str, within: Loc = ()) -> ScenarioError:
+    errors = [{**e, "loc": (*within, *e["loc"])} for e in exc.errors(include_url=False)]
     # A missing key is often the other half of a misspelt one: report the misspelling,
     # which carries the "did you mean" hint. min() keeps the first of equals: pydantic's order.
     first = min(errors, key=lambda e: e["type"] == "missing" and not _is_index(e["loc"]))

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from evade3d.cli import main
-from evade3d.errors import InputError
+from evade3d.errors import InputError, ScenarioError
 from evade3d.evaluation.encounters import (
     CLASSES,
     MOVING_CLASSES,
@@ -95,6 +95,33 @@ def test_a_stated_smallest_obstacle_reaches_the_controller_and_nothing_else():
     assert plain.controller.min_obstacle_extent == 0.0
     assert stated.controller.min_obstacle_extent == 10.0
     assert stated.model_copy(update={"controller": plain.controller}) == plain
+
+
+def test_controller_keys_reach_every_episode_and_nothing_else():
+    seq = episode_seeds(0, "crossing-left", 1)[0]
+    keys = {"track_outline": False, "track_memory_time": 15}  # a mapping, or pairs
+    set_ = generate("crossing-left", seq, EncounterParams(controller=keys), method="evade3d")
+    plain = generate("crossing-left", seq, P, method="evade3d")
+    assert set_.controller.track_outline is False and set_.controller.track_memory_time == 15
+    assert plain.controller.track_outline is True and plain.controller.track_memory_time == 10
+    assert set_.model_copy(update={"controller": plain.controller}) == plain
+    assert EncounterParams(controller=keys) == EncounterParams(controller=sorted(keys.items()))
+
+
+@pytest.mark.parametrize(
+    "keys, error, message",
+    [
+        ({"track_memory_tim": 15.0}, ScenarioError, "did you mean 'track_memory_time'"),
+        ({"track_memory_time": -1.0}, ScenarioError, "controller.track_memory_time: must be >= 0"),
+        ({"grid": "ten"}, ScenarioError, "controller.grid: expected an integer"),
+        ({"method": "paper"}, InputError, "'method': set by the method flown"),
+        ({"max_obstacle_speed": 3.0}, InputError, "EncounterParams.max_obstacle_speed"),
+        ({"min_obstacle_extent": 10.0}, InputError, "EncounterParams.min_obstacle_extent"),
+    ],
+)
+def test_bad_controller_keys_are_named(keys, error, message):
+    with pytest.raises(error, match=message):
+        EncounterParams(controller=keys)
 
 
 def test_dense_sonar_preset_changes_only_the_sonar():

@@ -13,6 +13,8 @@ from evade3d.evaluation.sweep import (
     TIMING_COLUMNS,
     Progress,
     SweepSpec,
+    Task,
+    episode_scenario,
     run_sweep,
     write_outputs,
 )
@@ -137,11 +139,32 @@ def test_sweep_command_writes_everything(tmp_path):
         (["--classes", "vortex"], "unknown class 'vortex'"),
         (["--episodes", "0"], "episodes must be >= 1"),
         (["--min-obstacle-extent", "12"], "min_obstacle_extent = 12.0 m"),
+        (["--controller", "track_memory_time"], "expected KEY=VALUE, got 'track_memory_time'"),
+        (["--controller", "track_memory_tim=15"], "--controller: controller.track_memory_tim"),
+        (["--controller", "track_outline=maybe"], "controller.track_outline"),
+        (["--controller", "grid=4", "--controller", "grid=5"], "grid given more than once"),
+        (["--controller", "method=paper"], "set by the method flown"),
     ],
 )
 def test_sweep_bad_input_exits_2(argv, message, tmp_path, capsys):
     assert main(["sweep", *argv, "--out", str(tmp_path), "--no-progress"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_sweep_command_sets_controller_keys(tmp_path):
+    argv = ["sweep", "--methods", "evade3d", "--classes", "gap", "--episodes", "1"]
+    keys = ["--controller", "track_memory_time=15", "--controller", "track_registration=surface"]
+    out = ["--workers", "1", "--no-figures", "--no-progress", "--out", str(tmp_path)]
+    assert main([*argv, *keys, *out]) == 0
+    report = (tmp_path / "results.md").read_text()
+    assert 'controller = {track_memory_time = 15, track_registration = "surface"}' in report
+
+
+@pytest.mark.parametrize("fault", ["nominal", "dropout-30"])
+def test_controller_keys_reach_the_flown_scenarios(fault):
+    params = EncounterParams(controller={"track_memory_time": 15.0})
+    flown = episode_scenario(Task(fault, "evade3d", "gap", 0), 0, params)
+    assert flown.controller.track_memory_time == 15.0 and flown.controller.method == "evade3d"
 
 
 def test_spec_rejects_duplicates():

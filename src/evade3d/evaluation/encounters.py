@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -52,7 +53,7 @@ from evade3d.config import (
     VehicleConfig,
 )
 from evade3d.errors import InputError
-from evade3d.scenario import check_scenario_geometry
+from evade3d.scenario import check_scenario_geometry, controller_config
 from evade3d.world import World, obstacle_from_config
 
 CLASSES = (
@@ -92,6 +93,7 @@ class EncounterParams:
     max_obstacle_speed: float = ControllerConfig().max_obstacle_speed  # m/s
     min_obstacle_speed: float = 1.0  # m/s
     min_obstacle_extent: float = 0.0  # m, told the controller (0: nothing dropped as noise)
+    controller: tuple[tuple[str, Any], ...] = ()  # more [controller] keys of every episode
     detection_range: float = SonarConfig().range  # m, the sonar's range
     sonar: str = "paper"  # a key of SONARS: the beams and field of view
     nominal_speed: float = VehicleConfig().max_speed  # m/s, for the collision course
@@ -121,6 +123,19 @@ class EncounterParams:
                 f"min_obstacle_extent = {self.min_obstacle_extent} m: need 0 <= it <= the "
                 f"smallest obstacle size, size_range[0] = {self.size_range[0]} m"
             )
+        keys = dict(self.controller)  # pairs or a mapping, kept as sorted pairs (hashable)
+        object.__setattr__(self, "controller", tuple(sorted(keys.items())))
+        for key, owner in _SET_BY_THE_SWEEP.items():
+            if key in keys:
+                raise InputError(f"controller key {key!r}: set by {owner}")
+        controller_config(keys, "EncounterParams.controller")
+
+
+_SET_BY_THE_SWEEP = {  # [controller] keys an episode takes from elsewhere
+    "method": "the method flown (evade3d sweep --methods)",
+    "max_obstacle_speed": "EncounterParams.max_obstacle_speed (the obstacles' top speed too)",
+    "min_obstacle_extent": "EncounterParams.min_obstacle_extent (--min-obstacle-extent)",
+}
 
 
 def episode_seeds(root: int, cls: str, n: int) -> list[np.random.SeedSequence]:
@@ -185,6 +200,7 @@ def generate(
             method=method,
             max_obstacle_speed=p.max_obstacle_speed,
             min_obstacle_extent=p.min_obstacle_extent,
+            **dict(p.controller),
         ),
         obstacles=obstacles,
     )

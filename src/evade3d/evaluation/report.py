@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import asdict
 from typing import Any
 
 from evade3d.evaluation.stats import ALL_CLASSES
+
+
+def _inline_table(pairs: Sequence[tuple[str, Any]]) -> str:
+    """``{a = 1, b = 'x'}``: the sweep's ``[controller]`` keys as they would be written."""
+
+    def toml(v: Any) -> str:
+        return json.dumps(v) if isinstance(v, bool | str) else repr(v)
+
+    return "{" + ", ".join(f"{k} = {toml(v)}" for k, v in pairs) + "}"
 
 
 def _pct(x: float) -> str:
@@ -48,7 +58,8 @@ def results_markdown(
         "same simulation seeds (paired episodes)."
     )
     add("")
-    params = ", ".join(f"{k} = {v}" for k, v in asdict(spec.params).items())
+    fields = {**asdict(spec.params), "controller": _inline_table(spec.params.controller)}
+    params = ", ".join(f"{k} = {v}" for k, v in fields.items())
     add(f"Encounter parameters: {params}.")
     add("")
     add(
