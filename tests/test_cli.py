@@ -55,6 +55,40 @@ def test_effective_config_replays_the_same_run(tmp_path):
     assert a == b
 
 
+def test_run_controller_keys_override_the_file_and_are_recorded(tmp_path):
+    sc = SCENARIO_DIR / "paper-2.toml"
+    keys = ["--controller", "method=paper", "--controller", "perception=paper"]
+    assert main(["run", str(sc), *keys, "--no-figures", "--out", str(tmp_path / "a")]) == 0
+    eff = tmp_path / "a" / "paper-2" / "seed-0" / "scenario.toml"
+    assert 'method = "paper"' in eff.read_text() and 'perception = "paper"' in eff.read_text()
+    # the same run as the file with those keys written in it (the demo's "as written")
+    assert main(["run", str(eff), "--no-figures", "--out", str(tmp_path / "b")]) == 0
+    a = (tmp_path / "a" / "paper-2" / "seed-0" / "trajectory.csv").read_bytes()
+    b = (tmp_path / "b" / "paper-2" / "seed-0" / "trajectory.csv").read_bytes()
+    plain = tmp_path / "c"
+    assert main(["run", str(sc), "--no-figures", "--out", str(plain)]) == 0
+    assert a == b != (plain / "paper-2" / "seed-0" / "trajectory.csv").read_bytes()
+
+
+@pytest.mark.parametrize(
+    "key, needle",
+    [
+        (
+            "methd=paper",
+            "controller.methd: unknown key 'controller.methd' (did you mean 'method'?)",
+        ),
+        ("grid=0", "controller.grid: must be >= 1, got 0"),
+        ("grid", "expected KEY=VALUE, got 'grid'"),
+    ],
+)
+def test_run_bad_controller_keys_exit_2_with_one_line(tmp_path, key, needle):
+    res = run_cli(
+        "run", str(SCENARIO_DIR / "paper-2.toml"), "--controller", key, "--out", str(tmp_path)
+    )
+    assert res.returncode == 2 and needle in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
 def test_exit_1_when_a_run_fails(tmp_path):
     sc = tmp_path / "crash.toml"
     sc.write_text(

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tomllib
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from evade3d import __version__
 from evade3d.errors import Evade3dError
@@ -35,6 +37,55 @@ def bundled_scenario(name: str) -> Path:
     if not path.is_file():
         raise UsageError(f"no bundled scenario named {name!r}")
     return path
+
+
+def _controller_key(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` of ``--controller``: VALUE as a TOML value (``15``, ``false``,
+    ``[1.0, 2.0]``), else as a string (``surface``); checked in ``controller_keys``."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()
+    return key.strip(), parsed
+
+
+def add_controller_option(p: argparse.ArgumentParser, of: str) -> None:
+    """``--controller KEY=VALUE`` (repeatable): a ``[controller]`` key of ``of``."""
+    p.add_argument(
+        "--controller",
+        type=_controller_key,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"a [controller] key of {of}, as in a scenario file (repeatable; e.g. "
+        "track_memory_time=15)",
+    )
+
+
+def controller_keys(pairs: list[tuple[str, Any]], source: str) -> dict[str, Any]:
+    """The ``--controller`` keys, each at most once, checked as a ``[controller]`` table."""
+    from evade3d.scenario import controller_config
+
+    seen = [key for key, _ in pairs]
+    twice = sorted({key for key in seen if seen.count(key) > 1})
+    if twice:
+        raise UsageError(f"{source}: {', '.join(twice)} given more than once")
+    keys = dict(pairs)
+    controller_config(keys, source)
+    return keys
+
+
+def _with_controller(sc, keys: dict[str, Any], path: Path):
+    """Scenario ``sc`` (from ``path``) with the ``--controller`` keys over its own."""
+    if not keys:
+        return sc
+    from evade3d.scenario import controller_config
+
+    merged = {**sc.controller.model_dump(), **keys}
+    return sc.model_copy(update={"controller": controller_config(merged, f"{path}: --controller")})
 
 
 def _seeds(base: int, count: int) -> list[int]:
@@ -148,6 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="simulate scenario files")
     run.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.toml")
     add_run_options(run, "runs")
+    add_controller_option(run, "every scenario")
     demo = sub.add_parser(
         "demo",
         help="run the paper's three scenarios with the default method and as written, with figures",
@@ -186,7 +238,10 @@ def main(argv: list[str] | None = None) -> int:
         from evade3d.scenario import load_scenario
 
         if args.command == "run":
-            scenarios = [load_scenario(p) for p in args.scenarios]  # all valid before any runs
+            keys = controller_keys(args.controller, "--controller")
+            scenarios = [  # all valid before any runs
+                _with_controller(load_scenario(p), keys, p) for p in args.scenarios
+            ]
         else:
             paper = [load_scenario(bundled_scenario(n)) for n in PAPER_SCENARIOS]
             scenarios = [v for sc in paper for v in (sc, _as_written(sc))]

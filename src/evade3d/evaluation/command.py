@@ -9,29 +9,16 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-import tomllib
 from pathlib import Path
-from typing import Any
 
 
 def _names(text: str) -> tuple[str, ...]:
     return tuple(n.strip() for n in text.split(",") if n.strip())
 
 
-def _controller_key(text: str) -> tuple[str, Any]:
-    """``KEY=VALUE`` of ``--controller``: VALUE as a TOML value (``15``, ``false``,
-    ``[1.0, 2.0]``), else as a string (``surface``); checked in ``_once_each``."""
-    key, sep, value = text.partition("=")
-    if not sep or not key.strip():
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        parsed = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
-        parsed = value.strip()
-    return key.strip(), parsed
-
-
 def register(subparsers) -> None:
+    from evade3d.cli import add_controller_option
+
     p = subparsers.add_parser(
         "sweep",
         help="evaluate decision methods on randomized encounters",
@@ -57,35 +44,15 @@ def register(subparsers) -> None:
         help="tell the controller no obstacle is smaller than M m: clusters of random "
         "returns too small to be one are dropped as noise (default 0: none dropped)",
     )
-    p.add_argument(
-        "--controller",
-        type=_controller_key,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a [controller] key of every episode, as in a scenario file (repeatable; "
-        "e.g. track_memory_time=15): a study of one setting against the default",
-    )
+    add_controller_option(p, "every episode")
     p.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=main)
 
 
-def _once_each(keys: list[tuple[str, Any]]) -> tuple[tuple[str, Any], ...]:
-    """The ``--controller`` keys, each at most once, checked as a ``[controller]`` table."""
-    from evade3d.errors import InputError
-    from evade3d.scenario import controller_config
-
-    seen = [key for key, _ in keys]
-    twice = sorted({key for key in seen if seen.count(key) > 1})
-    if twice:
-        raise InputError(f"--controller: {', '.join(twice)} given more than once")
-    controller_config(dict(keys), "--controller")
-    return tuple(keys)
-
-
 def main(args: argparse.Namespace) -> int:
+    from evade3d.cli import controller_keys
     from evade3d.control.controller import METHODS
     from evade3d.evaluation.encounters import CLASSES, EncounterParams
     from evade3d.evaluation.sweep import (
@@ -100,7 +67,7 @@ def main(args: argparse.Namespace) -> int:
         params=EncounterParams(
             sonar=args.sonar,
             min_obstacle_extent=args.min_obstacle_extent,
-            controller=_once_each(args.controller),
+            controller=controller_keys(args.controller, "--controller"),
         ),
         methods=args.methods or tuple(METHODS),
         classes=args.classes or CLASSES,
