@@ -125,13 +125,13 @@ class EncounterParams:
             )
         keys = dict(self.controller)  # pairs or a mapping, kept as sorted pairs (hashable)
         object.__setattr__(self, "controller", tuple(sorted(keys.items())))
-        for key, owner in _SET_BY_THE_SWEEP.items():
+        for key, owner in _SET_ELSEWHERE.items():
             if key in keys:
                 raise InputError(f"controller key {key!r}: set by {owner}")
         controller_config(keys, "EncounterParams.controller")
 
 
-_SET_BY_THE_SWEEP = {  # [controller] keys an episode takes from elsewhere
+_SET_ELSEWHERE = {  # [controller] keys an episode takes from elsewhere
     "method": "the method flown (evade3d sweep --methods)",
     "max_obstacle_speed": "EncounterParams.max_obstacle_speed (the obstacles' top speed too)",
     "min_obstacle_extent": "EncounterParams.min_obstacle_extent (--min-obstacle-extent)",

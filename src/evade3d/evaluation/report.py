@@ -12,7 +12,7 @@ from evade3d.evaluation.stats import ALL_CLASSES
 
 
 def _inline_table(pairs: Sequence[tuple[str, Any]]) -> str:
-    """``{a = 1, b = 'x'}``: the sweep's ``[controller]`` keys as they would be written."""
+    """``{a = 1, b = "x"}``: the sweep's ``[controller]`` keys as they would be written."""
 
     def toml(v: Any) -> str:
         return json.dumps(v) if isinstance(v, bool | str) else repr(v)
