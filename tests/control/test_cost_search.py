@@ -762,23 +762,26 @@ def test_with_nothing_safe_in_view_it_turns_out_of_it_rather_than_fall_back(comp
     assert not looked_at(s, d.command[None])[0]
 
 
-def _closest_to_goal(monkeypatch, slow: bool, steps: int = 60) -> float:
+def _closest_to_goal(
+    monkeypatch, slow: bool, steps: int = 60, view_range=None, abeam=25.0
+) -> float:
     """Fly the evade3d goal command with nothing seen and a 50 deg view, from full speed
-    with the goal 25 m abeam (inside the 29 m circle of a 25 deg turn per step)."""
+    with the goal ``abeam`` m to starboard (25: inside the 29 m circle of a 25 deg turn
+    per step); ``view_range``: the sonar's range, known (so the view's edge is scanned)."""
     import evade3d.control.cost_search as cs
 
     if not slow:
         monkeypatch.setattr(cs, "goal_speed", lambda s, window, turn: window.high)
     fov = np.radians(50.0)
-    q, v = Q.copy(), np.array([0.0, LIM.max_speed, 0.0])
-    goal = Q + np.array([25.0, 0.0, 0.0])
+    q, v = Q + [0.0, 0.0, 40.0], np.array([0.0, LIM.max_speed, 0.0])  # scan: room to climb
+    goal = q + np.array([abeam, 0.0, 0.0])
     search, closest = CostSearch(), np.inf
     for _ in range(steps):
         s = make_situation(
             q, v, goal, np.empty((0, 3)), np.empty((0, 3)), np.empty(0), LIM, CFG,
             safety_radius=10.0,
         )  # fmt: skip
-        d = search(dataclasses.replace(s, field_of_view=(fov, fov)))
+        d = search(dataclasses.replace(s, field_of_view=(fov, fov), view_range=view_range))
         assert d.branch == "goal" and not limit_violations(v, d.command, LIM, 1.0)
         q, v = q + d.command, d.command
         closest = min(closest, float(np.linalg.norm(goal - q)))
@@ -788,6 +791,24 @@ def _closest_to_goal(monkeypatch, slow: bool, steps: int = 60) -> float:
 def test_the_goal_command_slows_to_reach_a_goal_inside_its_turning_circle(monkeypatch):
     assert _closest_to_goal(monkeypatch, slow=True) < 10.0  # the goal's tolerance
     assert _closest_to_goal(monkeypatch, slow=False) > 10.0  # measured before: it circled
+
+
+def test_the_goal_command_slows_for_the_turn_its_scan_leaves_it(monkeypatch):
+    # the dense sonar's view-edge scan (6.25 deg in yaw and pitch, to either side in
+    # turn) leaves the goal command 12.5 of its 25 deg to steer by; the speed of a
+    # 25 deg circle circled the goal (dense sweeps: `mixed` 79 of seed 9, 27-41 m off
+    # it for the last 60 s)
+    import evade3d.control.cost_search as cs
+
+    scanned = {"view_range": 120.0, "abeam": 30.0}
+    assert _closest_to_goal(monkeypatch, slow=True, **scanned) < 10.0
+    whole_turn = cs.goal_speed
+
+    def for_the_whole_turn(s, window, turn):
+        return whole_turn(s, window, cs.CostSearch._goal_turn_limit(s))
+
+    monkeypatch.setattr(cs, "goal_speed", for_the_whole_turn)
+    assert _closest_to_goal(monkeypatch, slow=True, **scanned) > 20.0
 
 
 def test_goal_speed_is_the_top_of_the_window_outside_the_circle():

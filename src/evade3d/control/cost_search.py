@@ -263,11 +263,13 @@ def _in_view(x, across, length, cos_h: float, cos_v: float, tol=0.0) -> np.ndarr
 
 def goal_speed(s: Situation, window: SpeedWindow, turn: float) -> float:
     """The goal command's speed: the top of the window, or, where the goal lies inside
-    the circle the vehicle flies turning ``turn`` per step (radius s·dt/turn), the
-    speed whose circle reaches it, d·turn / (2·dt·sin β) (β the goal's angle off the
-    heading), within the window. Measured without it (dense sonar, the turn held to
-    half the 50° view, radius 29 m at full speed): vehicles circled the goal, 10 m
-    away, until the time ran out."""
+    the circle the vehicle flies turning ``turn`` per step (radius s·dt/turn; the turn
+    it steers by, its scan's offsets taken off), the speed whose circle reaches it,
+    d·turn / (2·dt·sin β) (β the goal's angle off the heading), within the window.
+    Measured without it (dense sonar, the turn held to half the 50° view, radius 29 m
+    at full speed): vehicles circled the goal, 10 m away, until the time ran out; with
+    the turn before the offsets, 27-62 m away (dense 5 moving × 200, `mixed` 79 of
+    sweep seed 9, 162 of seed 4: both reach the goal with it)."""
     g = s.goal - s.position
     beta = angle_between(s.velocity, g)
     sin_beta = float(np.sin(beta))
@@ -511,8 +513,9 @@ class CostSearch:
         turn = self._goal_turn_limit(s)
         if offset is None:
             offset = self._scan_offset(s, turn)
+        steer = turn - sum(offset)  # the scan's offsets alternate: this turn is left
         goal_cmd, _ = goal_command(
-            s.position, s.velocity, s.goal, goal_speed(s, window, turn), turn - sum(offset)
+            s.position, s.velocity, s.goal, goal_speed(s, window, steer), steer
         )
         if offset != (0.0, 0.0):
             psi, theta = yaw_pitch(goal_cmd)
