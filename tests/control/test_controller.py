@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -172,3 +174,20 @@ def test_unsure_points_are_of_unknown_velocity_and_ahead_or_in_this_ping():
     assert (turned.radii > r + 1.0).all()  # widened, but passed: not to be kept in view
     assert not _unsure(turned, r, q, np.pi, 0.0).any()
     assert _unsure(turned, r, q, 0.4 * np.pi, 0.0).all()  # ahead of another heading
+
+
+def test_unfitted_points_are_of_this_ping_and_of_tracks_not_yet_fitted():
+    from evade3d.control.controller import _unfitted
+    from evade3d.perception.tracked import TrackedPerception
+
+    r = VehicleConfig().safety_radius
+    perception = TrackedPerception(ControllerConfig(), r)
+    y, z = np.meshgrid(np.linspace(-5.0, 5.0, 4), np.linspace(-5.0, 5.0, 4))
+    blob = np.column_stack([np.full(y.size, 60.0), y.ravel(), 10.0 + z.ravel()])
+    q = np.array([0.0, 0.0, 10.0])
+    flags = [_unfitted(perception.update(float(k), q, 0.0, 0.0, blob)) for k in range(3)]
+    assert flags[0].all() and flags[1].all()  # one and two clouds: no velocity yet
+    assert not flags[2].any()  # three: the first fit (a still blob)
+    turned = perception.update(3.0, q, np.pi, 0.0, np.empty((0, 3)))
+    assert turned.details["remembered_points"] > 0 and not _unfitted(turned).any()
+    assert _unfitted(dataclasses.replace(turned, details={})) is None

@@ -6,9 +6,12 @@ import pytest
 from evade3d.config import ControllerConfig, SonarConfig, VehicleConfig
 from evade3d.control.controller import Evader
 from evade3d.control.cost_search import (
+    ESCAPE_STEPS,
+    FIRST_FIT_PINGS,
     CostSearch,
     CostWeights,
     _among_first_two,
+    _first_seen,
     _lowest,
     conflict_term,
     conflict_times,
@@ -701,6 +704,42 @@ def test_it_keeps_an_obstacle_of_unknown_velocity_in_view(compiled):
         assert d.branch == "cost"
         assert d.details["chosen"]["watch"] == pytest.approx(unseen[flagged] if flagged else 0.0)
     assert unseen[True] < unseen[False]
+    # first seen (its track not fitted yet): its clearance counts over the pings until
+    # the fit only (110 m off: none), so it is kept in view more (Lemma 1 still holds
+    # the vehicle off heading at it)
+    first = np.ones(len(pts), dtype=bool)
+    d = CostSearch()(dataclasses.replace(s, point_unsure=first, point_unfitted=first))
+    assert d.details["chosen"]["unknown_clearance"] == 0.0
+    assert d.details["chosen"]["clearance"] == 0.0 < unseen[True] - d.details["chosen"]["watch"]
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+def test_unknown_clearance_is_the_clearance_until_a_first_fit(compiled):
+    # points of tracks not fitted yet, in a narrow view: the clearance term's formula
+    # over the next FIRST_FIT_PINGS + ESCAPE_STEPS steps (a sampled oracle), whatever
+    # their distance (the far ones, left out, give 0 too)
+    rng = np.random.default_rng(11)
+    n, r = 40, 10.0
+    pts = Q + [0.0, 60.0, 0.0] + rng.normal(size=(n, 3)) * 40.0
+    vo = rng.normal(size=(n, 3)) * 2.0
+    s = situation(np.array([0.0, 10.0, 0.0]), pts, vo, radius=r, cfg=_config(compiled))
+    flags = np.ones(n, dtype=bool)
+    narrow = (np.radians(50.0), np.radians(50.0))
+    s = dataclasses.replace(s, field_of_view=narrow, point_unsure=flags, point_unfitted=flags)
+    cands = rng.normal(size=(300, 3)) * 6.0
+    got = CostSearch._unknown_clearance(s, cands, _first_seen(s))
+    tau = np.linspace(0.0, (FIRST_FIT_PINGS + ESCAPE_STEPS) * s.dt, 2001)
+    rel = (pts - Q)[None, :, None, :] - (cands[:, None, :] - vo[None])[:, :, None, :] * tau[
+        None, None, :, None
+    ]
+    margin = (np.linalg.norm(rel, axis=-1).min(axis=2) - r).min(axis=1)
+    np.testing.assert_allclose(got, np.clip(1.0 - margin / r, 0.0, None), atol=2e-3)
+    assert 0 < np.count_nonzero(got) < len(got)
+    # not first seen, or the view 180 deg both ways: no points of that term
+    fitted = dataclasses.replace(s, point_unfitted=np.zeros(n, dtype=bool))
+    wide = dataclasses.replace(s, field_of_view=(np.pi, np.pi))
+    unknown = dataclasses.replace(s, point_unfitted=None)
+    assert not any(len(_first_seen(x)) for x in (fitted, wide, unknown))
 
 
 def test_looked_at_is_the_sonars_field_of_view_of_this_step():

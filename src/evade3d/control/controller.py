@@ -87,6 +87,16 @@ def _unsure(
     return unsure
 
 
+def _unfitted(seen: Perceived) -> np.ndarray | None:
+    """(n,) bool: the points of this ping whose track has no velocity estimate yet (the
+    remembered ones after them: False); None where perception does not say."""
+    updates = seen.details.get("point_track_updates")
+    first = len(seen.points) - int(seen.details.get("remembered_points", 0))
+    if updates is None or len(updates) != first:
+        return None
+    return np.concatenate([np.asarray(updates) == 0, np.zeros(len(seen.points) - first, bool)])
+
+
 def clean_points(points: ArrayLike) -> tuple[FloatArray, int]:
     """(n, 3) float64 points with non-finite rows dropped, and how many were dropped."""
     p = np.asarray(points)
@@ -273,6 +283,7 @@ class Evader:
             point_unsure=None
             if missing or self.field_of_view is None  # only the watch term asks
             else _unsure(seen, self.vehicle.safety_radius, q, psi, theta),
+            point_unfitted=None if missing else _unfitted(seen),
         )
         decision: Decision = self.decide(situation)  # Sections 5-6
         cmd = np.array(decision.command, dtype=float)

@@ -21,7 +21,14 @@ Cost terms (weights in :class:`CostWeights`):
 
 - ``progress``: 1 − (c · ĝ)/s_max, ĝ the unit direction to the goal;
 - ``clearance``: max over points of max(0, 1 − (d_min − r)/r), d_min the closest
-  predicted approach within the horizon (0 beyond 2r);
+  predicted approach within the horizon (0 beyond 2r); over the points but those of
+  ``unknown_clearance``;
+- ``unknown_clearance``: the same over the points of tracks not fitted yet
+  (``Situation.point_unfitted``) that the ``watch`` term watches, within the next
+  ``FIRST_FIT_PINGS`` + ``ESCAPE_STEPS`` steps only (until their first velocity, and
+  the steps to act on it): taken as still over the whole horizon, a crossing obstacle
+  first seen at the view's edge 100 m off was passed on the side away from it, lost
+  from the view and forgotten before any fit, and met later;
 - ``turn``, ``speed_change``: the change from the current command over its limit;
 - ``colregs``: while a moving obstacle conflicts with the goal command, 0 for a
   starboard turn of at least α·dt/2, 1/2 for straight on or a pitch only, 1 for a
@@ -92,6 +99,7 @@ _TERMS = tuple("progress turn speed_change pace colregs reversal depth side _sid
 _CHUNK_ELEMENTS = 32_768  # candidate-point pairs per numpy batch: small enough for the cache
 MOVING_SPEED = 0.3  # m/s, a point faster than this is on a moving obstacle
 ESCAPE_STEPS = 3  # steps ahead in which an unsafe candidate's intrusion is weighed first
+FIRST_FIT_PINGS = 2  # pings more until a track seen once has a velocity (3 clouds)
 WATCHED = 64  # points of unknown velocity standing in for them in the watch term
 REPRESENTATIVES = 256  # points standing in for the cloud in the cost terms (x4 if none safe)
 _FIRST_BATCH = 64  # candidates checked first, in order of their cost bound (then doubling)
@@ -111,6 +119,7 @@ class CostWeights:
     pace: float = 0.2
     reversal: float = 0.1
     watch: float = 0.3
+    unknown_clearance: float = 0.5
 
 
 def conflict_times(
@@ -473,6 +482,24 @@ def _first(keys: tuple[np.ndarray, ...], rows: np.ndarray) -> int:
     return int(rows[0])
 
 
+def _watched(s: Situation) -> np.ndarray:
+    """Rows of the points of unknown velocity (``Situation.point_unsure``) where the
+    field of view is known and narrower than 180° both ways; none otherwise."""
+    unsure, view = s.point_unsure, s.field_of_view
+    if view is None or min(view) >= np.pi or unsure is None:
+        return np.empty(0, dtype=np.int64)  # (180° both ways: nothing ahead is out of view)
+    return np.flatnonzero(unsure)
+
+
+def _first_seen(s: Situation) -> np.ndarray:
+    """Rows of the watched points (``_watched``) whose track is not yet fitted
+    (``Situation.point_unfitted``)."""
+    rows = _watched(s)
+    if s.point_unfitted is None:
+        return rows[:0]
+    return rows[s.point_unfitted[rows]]
+
+
 def _turn_sign(yaw_offset: FloatArray | float) -> FloatArray:
     """+1 right, −1 left, 0 for a yaw offset within 1e-6 rad of none."""
     return np.sign(np.round(yaw_offset, 6))
@@ -573,9 +600,7 @@ class CostSearch:
         safe = np.zeros(n, dtype=bool)
         ttc, margin, intrusion = (np.full(n, np.nan) for _ in range(3))
         cost = np.full(n, np.nan)
-        pts, pvel, prad = representatives(
-            s.points, s.point_velocities, s.point_radii, self.max_representatives
-        )
+        pts, pvel, prad = self._known(s)
         search = self._search_compiled if self._compiled_search(s) else self._search
         looked = looked_at(s, vel)
         for allowed in (under & looked, under & ~looked):  # where the sonar looked first
@@ -596,8 +621,11 @@ class CostSearch:
                 best, runner = 0, best if best != 0 else runner
             branch = "goal" if safe[0] and best == 0 else "cost"
             unset = [i for i in dict.fromkeys((best, runner)) if np.isnan(ttc[i])]  # J: margin only
-            if unset and len(s.points):
-                ttc[unset], _, intrusion[unset] = self._conflicts(s, vel[unset], (pts, pvel, prad))
+            if unset and len(s.points):  # against every point, the first-seen ones too
+                every = representatives(
+                    s.points, s.point_velocities, s.point_radii, self.max_representatives
+                )
+                ttc[unset], _, intrusion[unset] = self._conflicts(s, vel[unset], every)
         else:  # least intrusion in the next steps, then the most time, then the cost
             # without a safe candidate the ranking decides where the vehicle goes: every
             # candidate, against a four times finer cloud
@@ -657,6 +685,17 @@ class CostSearch:
             }
         count = 0 if safe[best] else int(s.checker.counts(vel[best : best + 1])[0])
         return Decision(vel[best], branch, count, n, details)
+
+    def _known(self, s: Situation) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``representatives`` of the points but the first-seen ones (``_first_seen``),
+        whose clearance is ``unknown_clearance``."""
+        first = _first_seen(s)
+        points, velocities, radii = s.points, s.point_velocities, s.point_radii
+        if len(first):
+            known = np.ones(len(points), dtype=bool)
+            known[first] = False
+            points, velocities, radii = points[known], velocities[known], radii[known]
+        return representatives(points, velocities, radii, self.max_representatives)
 
     def _rank_unsafe(
         self,
@@ -902,6 +941,7 @@ class CostSearch:
         """Every cost term but clearance (which needs the points' motion), per candidate."""
         terms = self._command_terms(s, vel, yaw_off, goal_conflicts)
         terms["watch"] = self._watch(s, vel)
+        terms["unknown_clearance"] = self._unknown_clearance(s, vel, _first_seen(s))
         return terms
 
     def _command_terms(
@@ -969,14 +1009,36 @@ class CostSearch:
         return terms
 
     @staticmethod
+    def _unknown_clearance(s: Situation, vel: FloatArray, rows: np.ndarray) -> FloatArray:
+        """The clearance term of the first-seen points (``rows``, ``_first_seen``) over
+        the next ``FIRST_FIT_PINGS`` + ``ESCAPE_STEPS`` steps only (their velocity is
+        learnt while they stay in view); those that no candidate can come within 2r of
+        in that time left out (their term is 0)."""
+        if not len(rows):
+            return np.zeros(len(vel))
+        escape = (FIRST_FIT_PINGS + ESCAPE_STEPS) * s.dt
+        r_min = float(s.point_radii.min())
+        rel = s.points[rows] - s.position
+        reach = (s.limits.max_speed + np.linalg.norm(s.point_velocities[rows], axis=1)) * escape
+        near = np.sqrt(np.einsum("nk,nk->n", rel, rel)) - s.point_radii[rows] - reach < r_min
+        if not near.any():
+            return np.zeros(len(vel))
+        rows = rows[near]
+        reps = representatives(
+            s.points[rows], s.point_velocities[rows], s.point_radii[rows], WATCHED
+        )
+        compiled = s.config.implementation == "compiled"
+        margin = conflict_term("margin", s.position, vel, *reps, escape, compiled=compiled)
+        return np.clip(1.0 - margin / r_min, 0.0, None)
+
+    @staticmethod
     def _watch(s: Situation, vel: FloatArray) -> FloatArray:
         """The ``watch`` term: ``out_of_view`` of the points of unknown velocity
         (perception's low confidence, at most ``WATCHED`` of them); 0 where the field
         of view is not known or every velocity is."""
-        unsure, view = s.point_unsure, s.field_of_view
-        if view is None or min(view) >= np.pi or unsure is None or not unsure.any():
-            return np.zeros(len(vel))  # (180° both ways: nothing ahead is out of view)
-        rows = np.flatnonzero(unsure)
+        rows = _watched(s)
+        if not len(rows):
+            return np.zeros(len(vel))
         rows = rows[:: max(1, -(-len(rows) // WATCHED))]  # at most WATCHED, evenly spread
         compiled = s.config.implementation == "compiled"
         pts = np.ascontiguousarray(s.points[rows])

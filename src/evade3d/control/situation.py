@@ -45,6 +45,7 @@ class Situation:
     field_of_view: tuple[float, float] | None = None  # rad (horizontal, vertical), if known
     data_age: float = 0.0  # s: > 0 when no ping came and the points are aged data
     point_unsure: np.ndarray | None = None  # (n,) bool: velocity not known (low confidence)
+    point_unfitted: np.ndarray | None = None  # (n,) bool: of this ping, its track not yet fitted
     axis_gap: tuple[float, float] = (0.0, 0.0)  # rad (yaw, pitch): from the sonar's axis to
     # its nearest beams where they straddle it (an even count of rays) so far apart that a
     # sphere of radius r on the axis can go unseen within the sonar's range, else 0
