@@ -158,15 +158,20 @@ def test_use_sonar_tells_the_perception_and_the_decision_the_field_of_view():
     assert paper.field_of_view == pytest.approx((np.radians(50.0), np.radians(40.0)))
 
 
-def test_unsure_points_are_of_unknown_velocity_and_ahead_or_in_this_ping():
-    from evade3d.control.controller import _unsure
+def _blob_ahead():
+    """A tracked perception, r, a 4 x 4 blob 60 m ahead of q and q."""
     from evade3d.perception.tracked import TrackedPerception
 
     r = VehicleConfig().safety_radius
-    perception = TrackedPerception(ControllerConfig(), r)
     y, z = np.meshgrid(np.linspace(-5.0, 5.0, 4), np.linspace(-5.0, 5.0, 4))
     blob = np.column_stack([np.full(y.size, 60.0), y.ravel(), 10.0 + z.ravel()])
-    q = np.array([0.0, 0.0, 10.0])
+    return TrackedPerception(ControllerConfig(), r), r, blob, np.array([0.0, 0.0, 10.0])
+
+
+def test_unsure_points_are_of_unknown_velocity_and_ahead_or_in_this_ping():
+    from evade3d.control.controller import _unsure
+
+    perception, r, blob, q = _blob_ahead()
     first = perception.update(0.0, q, 0.0, 0.0, blob)
     assert _unsure(first, r, q, 0.0, 0.0).all()  # a new track: no velocity yet
     turned = perception.update(1.0, q, np.pi, 0.0, np.empty((0, 3)))
@@ -178,13 +183,8 @@ def test_unsure_points_are_of_unknown_velocity_and_ahead_or_in_this_ping():
 
 def test_unfitted_points_are_of_this_ping_and_of_tracks_not_yet_fitted():
     from evade3d.control.controller import _unfitted
-    from evade3d.perception.tracked import TrackedPerception
 
-    r = VehicleConfig().safety_radius
-    perception = TrackedPerception(ControllerConfig(), r)
-    y, z = np.meshgrid(np.linspace(-5.0, 5.0, 4), np.linspace(-5.0, 5.0, 4))
-    blob = np.column_stack([np.full(y.size, 60.0), y.ravel(), 10.0 + z.ravel()])
-    q = np.array([0.0, 0.0, 10.0])
+    perception, _, blob, q = _blob_ahead()
     flags = [_unfitted(perception.update(float(k), q, 0.0, 0.0, blob)) for k in range(3)]
     assert flags[0].all() and flags[1].all()  # one and two clouds: no velocity yet
     assert not flags[2].any()  # three: the first fit (a still blob)
