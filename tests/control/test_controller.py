@@ -191,3 +191,14 @@ def test_unfitted_points_are_of_this_ping_and_of_tracks_not_yet_fitted():
     turned = perception.update(3.0, q, np.pi, 0.0, np.empty((0, 3)))
     assert turned.details["remembered_points"] > 0 and not _unfitted(turned).any()
     assert _unfitted(dataclasses.replace(turned, details={})) is None
+    # lone returns dropped as noise (``min_obstacle_extent``): the flags still line up
+    from evade3d.perception.tracked import TrackedPerception
+
+    from ..perception.test_noise_returns import DENSE, EAST, Q, R, _grid_points
+
+    block = [(60 + i, 60 + j) for i in range(3) for j in range(3)]
+    points = _grid_points([*block, (10, 10)], [100.0] * len(block) + [40.0])
+    noisy = TrackedPerception(ControllerConfig(min_obstacle_extent=1.0), R, DENSE)
+    seen = noisy.update(0.0, Q, EAST, 0.0, points)
+    assert seen.details["noise_returns"] == 1
+    assert _unfitted(seen).tolist() == [True] * len(block)

@@ -129,7 +129,7 @@ def test_compiled_terms_bound_and_surface_test_are_numpys_exactly():
         results = []
         for impl in ("fast", "compiled"):
             si = dataclasses.replace(s, config=cfg.model_copy(update={"implementation": impl}))
-            terms = search._terms(si, vel, yaw_off, bool(trial % 3))
+            terms = search._terms(si, vel, yaw_off, bool(trial % 3), _first_seen(si))
             bound = search._bound(si, {**terms, "clearance": np.full(len(vel), np.nan)})
             results.append((terms, search._clear_of_surface(si, vel), bound))
         (numpy_terms, numpy_clear, numpy_bound), (compiled_terms, compiled_clear, bound) = results
@@ -157,7 +157,7 @@ def test_compiled_score_is_compiled_conflict_times_with_numpys_cost():
         s = make_situation(Q, v, GOAL, pts, vo, radii, LIM, cfg, safety_radius=5.0)
         search = CostSearch()
         vel, yaw_off, _ = search.candidates(s)
-        terms = search._terms(s, vel, yaw_off, True)
+        terms = search._terms(s, vel, yaw_off, True, _first_seen(s))
         terms["clearance"] = np.full(len(vel), np.nan)
         rows = np.flatnonzero(rng.random(len(vel)) < 0.3)
         out = tuple(np.full(len(vel), np.nan) for _ in range(3))

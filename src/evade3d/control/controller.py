@@ -90,7 +90,7 @@ def _unsure(
 def _unfitted(seen: Perceived) -> np.ndarray | None:
     """(n,) bool: the points of this ping whose track has no velocity estimate yet (the
     remembered ones after them: False); None where perception does not say."""
-    updates = seen.details.get("point_track_updates")
+    updates = seen.details.get("track_updates")
     first = len(seen.points) - int(seen.details.get("remembered_points", 0))
     if updates is None or len(updates) != first:
         return None

@@ -591,7 +591,8 @@ class CostSearch:
         wet = self._below_surface(s, vel)
         under = wet & self._clear_of_surface(s, vel)  # the surface as a boundary (Lemma 1)
         goal_safe = bool(under[0] and s.checker.safe_mask(vel[:1])[0])
-        terms = self._terms(s, vel, yaw_off, not goal_safe)
+        first = _first_seen(s)  # their clearance is ``unknown_clearance``
+        terms = self._terms(s, vel, yaw_off, not goal_safe, first)
         # every term but clearance is known before any point is looked at, and
         # clearance >= 0: candidates are checked in order of that lower bound on J, and
         # the search stops once the bound exceeds the runner-up's cost
@@ -600,7 +601,7 @@ class CostSearch:
         safe = np.zeros(n, dtype=bool)
         ttc, margin, intrusion = (np.full(n, np.nan) for _ in range(3))
         cost = np.full(n, np.nan)
-        pts, pvel, prad = self._known(s)
+        pts, pvel, prad = self._known(s, first)
         search = self._search_compiled if self._compiled_search(s) else self._search
         looked = looked_at(s, vel)
         for allowed in (under & looked, under & ~looked):  # where the sonar looked first
@@ -686,10 +687,9 @@ class CostSearch:
         count = 0 if safe[best] else int(s.checker.counts(vel[best : best + 1])[0])
         return Decision(vel[best], branch, count, n, details)
 
-    def _known(self, s: Situation) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``representatives`` of the points but the first-seen ones (``_first_seen``),
-        whose clearance is ``unknown_clearance``."""
-        first = _first_seen(s)
+    def _known(self, s: Situation, first: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``representatives`` of the points but the first-seen ones (``first``, rows of
+        ``_first_seen``), whose clearance is ``unknown_clearance``."""
         points, velocities, radii = s.points, s.point_velocities, s.point_radii
         if len(first):
             known = np.ones(len(points), dtype=bool)
@@ -937,11 +937,13 @@ class CostSearch:
         vel: FloatArray,
         yaw_off: FloatArray,
         goal_conflicts: bool,
+        first: np.ndarray,
     ) -> dict[str, FloatArray]:
-        """Every cost term but clearance (which needs the points' motion), per candidate."""
+        """Every cost term but clearance (which needs the points' motion), per candidate;
+        ``first``: the rows of ``_first_seen``."""
         terms = self._command_terms(s, vel, yaw_off, goal_conflicts)
         terms["watch"] = self._watch(s, vel)
-        terms["unknown_clearance"] = self._unknown_clearance(s, vel, _first_seen(s))
+        terms["unknown_clearance"] = self._unknown_clearance(s, vel, first)
         return terms
 
     def _command_terms(

@@ -254,6 +254,7 @@ class TrackedPerception:
             "point_velocities": _per_ping_point(vel, kept, 0.0),  # (n, 3)
             "point_track_updates": _per_ping_point(updates, kept, 0),  # (n,) fits of its track
             "point_track_ids": _per_ping_point(ids, kept, -1),
+            "track_updates": updates,  # (k,) fits of each point's track, the ping's k first
             "track_states": {
                 tr.id: (tr.velocity.copy(), tr.velocity_covariance.copy(), tr.confidence())
                 for tr in tracks.values()
