@@ -623,9 +623,11 @@ class CostSearch:
             branch = "goal" if safe[0] and best == 0 else "cost"
             unset = [i for i in dict.fromkeys((best, runner)) if np.isnan(ttc[i])]  # J: margin only
             if unset and len(s.points):  # against every point, the first-seen ones too
-                every = representatives(
-                    s.points, s.point_velocities, s.point_radii, self.max_representatives
-                )
+                every = (pts, pvel, prad)
+                if len(first):
+                    every = representatives(
+                        s.points, s.point_velocities, s.point_radii, self.max_representatives
+                    )
                 ttc[unset], _, intrusion[unset] = self._conflicts(s, vel[unset], every)
         else:  # least intrusion in the next steps, then the most time, then the cost
             # without a safe candidate the ranking decides where the vehicle goes: every
