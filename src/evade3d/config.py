@@ -105,6 +105,7 @@ class ControllerConfig(Model):
     track_accel_std: Positive = 0.05  # m/s², constant-velocity filter process noise
     track_widen_time: NonNegative = 10.0  # s, radius += min(2σ_v·this, r) per point
     track_outline: bool = True  # on a track's outline σ_v also along it (perception/outline.py)
+    track_outline_motion: bool = True  # and its motion fused where fits see none (outline.py)
     min_obstacle_extent: NonNegative = 0.0  # m, smallest obstacle: isolated returns are noise
 
 

@@ -105,6 +105,12 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
         "on a track's outline σ_v is also taken along the outline's outward direction "
         "(motion along a face, which its fits cannot observe)",
     ),
+    "controller.track_outline_motion": (
+        "",
+        "with track_outline: a track's velocity along the directions its fits cannot "
+        "observe is also measured by the motion of its outline's two edges there, where "
+        "they agree and the motion is significant",
+    ),
     "controller.min_obstacle_extent": (
         "m",
         "the smallest extent of any obstacle (a stated assumption; 0: none): where such an "

@@ -90,21 +90,30 @@ DENSE = SonarConfig(
 )
 
 
-def _crossing_face(outline: bool, start_y: float, then: str = "look"):
-    """Six pings of a 30 x 20 m box face 58 m ahead moving along itself at 4 m/s: the
-    last ping's points and their widening (radius − r); ``then="away"``: and one more
-    ping looking away, ``"coast"``: one missed ping, each 2 s later (the remembered or
-    coasted points instead)."""
+def _face_pings(start_y: float, speed: float, motion: bool, outline: bool = True, pings=6):
+    """``pings`` pings of a 30 x 20 m box face 58 m ahead moving along itself at ``speed``
+    m/s: the perception, its last output and ping (``track_outline_motion=motion``)."""
     box = BoxConfig(
-        shape="box", center=(60.0, start_y, 50.0), size=(4.0, 30.0, 20.0), velocity=(0, 4, 0)
+        shape="box", center=(60.0, start_y, 50.0), size=(4.0, 30.0, 20.0), velocity=(0, speed, 0)
     )
     world, sonar = World.from_configs([box]), Sonar(DENSE)
-    perc = TrackedPerception(ControllerConfig(track_outline=outline), R, DENSE)
+    cfg = ControllerConfig(track_outline=outline, track_outline_motion=motion)
+    perc = TrackedPerception(cfg, R, DENSE)
     rng, q = np.random.default_rng(0), np.array([0.0, 0.0, 50.0])
-    for k in range(6):
+    for k in range(pings):
         ping = sonar.ping(world, q, 0.0, 0.0, float(k), rng)
         out = perc.update(float(k), q, 0.0, 0.0, ping.points)
     assert len(out.details["track_states"]) == 1
+    return perc, out, ping
+
+
+def _crossing_face(outline: bool, start_y: float, then: str = "look"):
+    """Six pings of the face of ``_face_pings`` moving at 4 m/s, its outline's motion not
+    measured: the last ping's points and their widening (radius − r); ``then="away"``:
+    and one more ping looking away, ``"coast"``: one missed ping, each 2 s later (the
+    remembered or coasted points instead)."""
+    perc, out, ping = _face_pings(start_y, 4.0, motion=False, outline=outline)
+    q = np.array([0.0, 0.0, 50.0])
     velocity, covariance, _ = out.details["track_states"][0]
     assert abs(velocity[1]) < 0.5 and np.sqrt(covariance[1, 1]) > 2.0  # along: unobserved
     if then == "away":
@@ -146,6 +155,84 @@ def test_remembered_and_coasted_points_grow_on_the_outline_only(then):
     assert without.max() < 5.0  # σ along the normal, grown while unseen
     assert np.all(widening >= without)
     assert np.mean(widening > without + 1.0) < 0.5  # most points are not on an outline
+
+
+@pytest.mark.parametrize("start_y", [-16.0, -8.0])  # both edges in view; the trailing only
+def test_a_face_moving_along_itself_has_that_motion_measured_from_its_outline(start_y):
+    _, out, _ = _face_pings(start_y, 4.0, motion=True)
+    velocity, covariance, _ = out.details["track_states"][0]
+    assert abs(velocity[1] - 4.0) < 0.5 and np.sqrt(covariance[1, 1]) < 1.0
+    _, out, _ = _face_pings(start_y, 4.0, motion=False)
+    velocity, covariance, _ = out.details["track_states"][0]
+    assert abs(velocity[1]) < 0.5 and np.sqrt(covariance[1, 1]) > 2.0
+
+
+def test_a_still_face_is_not_moved_by_its_outline():
+    _, out, _ = _face_pings(-16.0, 0.0, motion=True)
+    velocity, covariance, _ = out.details["track_states"][0]
+    assert np.abs(velocity).max() < 0.1 and np.sqrt(covariance[1, 1]) > 2.0  # nothing claimed
+
+
+def _edge_clouds(lead: list[float], trail: list[float], tested: bool, occluded_lead=False):
+    """Clouds 1 s apart of a 5 x 5 grid 1 m apart along y, its leading edge (max y) at
+    ``lead`` and trailing edge at ``trail``, both on the outline; ``tested``: they had
+    the occlusion test (``occluded_lead``: the leading edge failed it)."""
+    from evade3d.perception.tracking import Cloud
+
+    clouds = []
+    for k, (a, b) in enumerate(zip(lead, trail, strict=True)):
+        y = np.concatenate([np.linspace(b, a, 5)] * 5)
+        z = np.repeat(np.arange(5.0), 5)
+        points = np.column_stack([np.full(25, 50.0), y, z])
+        outline = np.zeros((25, 3))
+        outline[y == y.max(), 1], outline[y == y.min(), 1] = 1.0, -1.0
+        occluded = None
+        if tested:
+            occluded = np.zeros(25, dtype=bool)
+            occluded[y == y.max()] = occluded_lead
+        clouds.append(Cloud(float(k), points, SENSOR, outline=outline, occluded=occluded))
+    return clouds
+
+
+def test_outline_motion_takes_agreeing_edges_or_one_tested_edge_and_nothing_still():
+    from evade3d.perception.outline import outline_motion
+
+    normal = np.array([[1.0], [0.0], [0.0]])  # the face's: observed
+    moving = [0.0, 4.0, 8.0, 12.0]
+    rigid = _edge_clouds([10.0 + y for y in moving], [y for y in moving], tested=False)
+    dirs, speed, var = outline_motion(rigid, normal, 0.05)
+    along = np.abs(dirs.T @ [0.0, 1.0, 0.0]) > 0.99
+    assert along.sum() == 1 and abs(abs(speed[along][0]) - 4.0) < 1e-6 and var[along][0] < 0.5
+    still = _edge_clouds([10.0] * 4, [0.0] * 4, tested=True)
+    assert outline_motion(still, normal, 0.05)[1].size == 0
+    torn = _edge_clouds([10.0 + y for y in moving], [0.0] * 4, tested=True)  # one edge moves
+    assert outline_motion(torn, normal, 0.05)[1].size == 0
+    hidden = _edge_clouds([30.0] * 4, [y for y in moving], tested=True, occluded_lead=True)
+    dirs, speed, _ = outline_motion(hidden, normal, 0.05)  # the trailing edge alone
+    assert speed.size == 1 and abs(abs(speed[0]) - 4.0) < 1e-6
+    assert outline_motion(hidden, normal, 0.05, single=False)[1].size == 0
+    untested = _edge_clouds([30.0] * 4, [y for y in moving], tested=False)
+    for c in untested:  # the leading edge not on the outline (the view's border), untested
+        c.outline[c.points[:, 1] == c.points[:, 1].max()] = 0.0
+    assert outline_motion(untested, normal, 0.05)[1].size == 0
+
+
+def test_an_edge_beside_a_nearer_obstacle_is_occluded_and_a_free_one_is_not():
+    wall = BoxConfig(shape="box", center=(60.0, 0.0, 50.0), size=(4.0, 30.0, 20.0))
+    pillar = BoxConfig(shape="box", center=(30.0, -9.0, 50.0), size=(4.0, 8.0, 40.0))
+    world, sonar = World.from_configs([wall, pillar]), Sonar(DENSE)
+    perc = TrackedPerception(ControllerConfig(), R, DENSE)
+    q = np.array([0.0, 0.0, 50.0])
+    ping = sonar.ping(world, q, 0.0, 0.0, 0.0, np.random.default_rng(0))
+    perc.update(0.0, q, 0.0, 0.0, ping.points)
+    far = max(perc.tracker.tracks, key=lambda tr: tr.clouds[-1].points[:, 0].mean())
+    cloud = far.clouds[-1]
+    on = np.abs(cloud.outline).sum(axis=1) > 0
+    y = cloud.points[:, 1]
+    beside = on & (y < y.min() + 1.0)  # the wall's hull edge where the pillar hides it
+    free = on & (y > y.max() - 1.0)  # its own end at +15 m
+    assert beside.sum() >= 3 and cloud.occluded[beside].all()
+    assert free.sum() >= 3 and not cloud.occluded[free].any()
 
 
 def test_the_hull_kernel_gives_scipy_s_hull():

@@ -1579,3 +1579,37 @@ def _warm_up() -> None:
 
 
 _warm_up()
+
+
+@_jit
+def nearest_per_beam(cells, ranges, size):
+    """(size,) int64: per beam cell the index of its nearest point (the first of equals),
+    −1 where none (``tracking.Tracker``'s occlusion test)."""
+    first = np.full(size, -1, dtype=np.int64)
+    for i in range(cells.shape[0]):
+        c = cells[i]
+        if first[c] < 0 or ranges[i] < ranges[first[c]]:
+            first[c] = i
+    return first
+
+
+@_jit
+def occluded(rows, cells, ranges, labels, own, first, n_rows, n_cols, reach):
+    """(m,) bool: the ping's points ``rows`` that have, on a beam within ``reach`` beams
+    of theirs on the ``n_rows`` × ``n_cols`` grid, a nearest point (``first``) nearer
+    the sensor of a cluster not in ``own`` (labels)."""
+    out = np.zeros(rows.shape[0], dtype=np.bool_)
+    for a in range(rows.shape[0]):
+        i = rows[a]
+        row, col = cells[i] // n_cols, cells[i] % n_cols
+        for r in range(max(row - reach, 0), min(row + reach + 1, n_rows)):
+            for c in range(max(col - reach, 0), min(col + reach + 1, n_cols)):
+                j = first[r * n_cols + c]
+                if j < 0 or ranges[j] >= ranges[i]:
+                    continue
+                mine = False
+                for label in own:
+                    mine |= labels[j] == label
+                if not mine:
+                    out[a] = True
+    return out

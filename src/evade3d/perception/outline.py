@@ -78,3 +78,88 @@ def outline_directions(
         on_outline[rows] = in_view(points[rows], reach[rows])
     out[on_outline] = directions[on_outline]
     return out
+
+
+EDGE_PINGS = 3  # clouds with an edge along a direction on the outline, at least
+EDGE_AGREE_SIGMAS = 3.0  # the two edges' velocities differ by less: a rigid motion
+EDGE_RANK = 1e-6  # singular values of a fit's directions below this: not observed
+
+
+def unobserved(directions: FloatArray) -> FloatArray:
+    """(3, k) orthonormal directions no column of ``directions`` (3, r) has a part along."""
+    if directions.shape[1] == 0:
+        return np.eye(3)
+    u, s, _ = np.linalg.svd(directions, full_matrices=True)
+    return u[:, int(np.count_nonzero(s > EDGE_RANK)) :]
+
+
+def outline_motion(
+    clouds: list, observed: FloatArray, noise: float, single: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The motion of a track's outline along what its fit does not observe (``observed``
+    (3, r)). For each such direction u, the clouds (``tracking.Cloud``, oldest first)
+    whose extreme point along +u (or −u) is on their outline facing that way and not
+    occluded (the obstacle's own edge: not the field of view's border, not where a
+    nearer obstacle hides it) give that edge's position; its velocity is their
+    weighted least-squares slope on time, each position's error its cloud's spacing
+    there (the extreme's nearest neighbour, at least ``noise``). Both edges: their
+    velocities must agree within ``EDGE_AGREE_SIGMAS`` (a rigid motion), fused; one
+    (``single``, and only where every cloud it uses had the occlusion test): that
+    one. Kept where it exceeds χ²(1) at 99.9 % (a still obstacle is not moved).
+    Returns (3, k) those directions, (k,) the velocity along each and (k,) its
+    variance; k = 0 if none."""
+    from evade3d.perception.kalman import GATE_CHI2
+
+    dirs, speeds, variances = [], [], []
+    for u in unobserved(observed).T:
+        ahead, behind = _edge_velocity(clouds, u, noise), _edge_velocity(clouds, -u, noise)
+        edges = [(v, w) for v, w, _ in (ahead, behind) if w is not None]
+        if len(edges) == 2:
+            (va, wa), (vb, wb) = ahead[:2], (-behind[0], behind[1])  # both along u
+            if (va - vb) ** 2 > EDGE_AGREE_SIGMAS**2 * (wa + wb):
+                continue
+            var = 1.0 / (1.0 / wa + 1.0 / wb)
+            v = var * (va / wa + vb / wb)
+        elif len(edges) == 1 and single and (ahead[2] if ahead[1] is not None else behind[2]):
+            v, var = ahead[:2] if ahead[1] is not None else (-behind[0], behind[1])
+        else:
+            continue
+        if v * v / var <= GATE_CHI2[1]:
+            continue
+        dirs.append(u)
+        speeds.append(v)
+        variances.append(var)
+    return np.array(dirs).reshape(-1, 3).T, np.array(speeds), np.array(variances)
+
+
+def _edge_velocity(clouds: list, u: FloatArray, noise: float) -> tuple[float, float | None, bool]:
+    """(velocity, variance, tested) of the clouds' extreme along u where it is their own
+    edge facing u (``outline_motion``), by weighted least squares on time over at least
+    ``EDGE_PINGS`` of them, the variance scaled up by the residuals' reduced χ² where
+    above 1 (None with fewer); ``tested``: each of those clouds had the occlusion test."""
+    t, h, var = [], [], []
+    tested = True
+    for c in clouds:
+        if c.outline is None or len(c.points) < 2:
+            continue
+        along = c.points @ u
+        i = int(np.argmax(along))
+        if c.outline[i] @ u <= 0.0 or (c.occluded is not None and c.occluded[i]):
+            continue  # not the obstacle's own edge there
+        gap = np.sqrt(((c.points - c.points[i]) ** 2).sum(axis=1))
+        gap[i] = np.inf
+        t.append(c.time)
+        h.append(along[i])
+        var.append(max(float(gap.min()), noise) ** 2)
+        tested &= c.occluded is not None
+    if len(t) < EDGE_PINGS:
+        return 0.0, None, False
+    t, h, w = np.array(t), np.array(h), 1.0 / np.array(var)
+    tm, hm = (w @ t) / w.sum(), (w @ h) / w.sum()
+    spread = float(w @ (t - tm) ** 2)
+    if spread <= 0.0:
+        return 0.0, None, False
+    v = float(w @ ((t - tm) * (h - hm))) / spread
+    res = h - hm - v * (t - tm)
+    chi2 = float(w @ res**2) / (len(t) - 2)
+    return v, max(chi2, 1.0) / spread, tested

@@ -191,6 +191,7 @@ class TrackedPerception:
                 lag_steps=cfg.icp_lag_steps,
                 noise=max(config.noise_std, 1e-3),
                 outline=cfg.track_outline,
+                outline_motion=cfg.track_outline and cfg.track_outline_motion,
             ),
             field_of_view=self.in_field_of_view,
         )
@@ -211,7 +212,9 @@ class TrackedPerception:
         if kept is not None:  # ``min_obstacle_extent``: lone returns dropped as noise
             points = points[kept]
             labels, k = renumbered(labels[kept])
-        ids = self.tracker.step(time, position, points, labels, k, pose=(psi, theta))
+        if kept is not None:
+            beams = BeamGrid(beams.rows, beams.cols, beams.cell[kept])
+        ids = self.tracker.step(time, position, points, labels, k, pose=(psi, theta), beams=beams)
         tracks = {tr.id: tr for tr in self.tracker.tracks}
         n = len(points)
         vel = np.zeros((n, 3))

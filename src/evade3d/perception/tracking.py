@@ -99,7 +99,7 @@ from scipy.optimize import linear_sum_assignment
 
 from evade3d.perception._validate import FloatArray
 from evade3d.perception.kalman import GATE_CHI2, VelocityKF
-from evade3d.perception.outline import outline_directions
+from evade3d.perception.outline import outline_directions, outline_motion
 from evade3d.perception.registration import (
     FIT_SIGMAS,
     FIT_SLACK,
@@ -118,6 +118,7 @@ from evade3d.perception.segmentation import (
     CLUSTER_FACTOR,
     CLUSTER_FLOOR,
     OBLIQUE_MAX,
+    BeamGrid,
     cluster_distance,
 )
 
@@ -132,6 +133,7 @@ CENTROID_CHI2 = GATE_CHI2[3]  # χ²(3) at 99.9 %: a centroid motion below it is
 MIN_OVERLAP = 6  # points in the part both pings could see, at least, to compare there
 BRUTE_FORCE_PAIRS = 65_536  # query × reference points up to which local normals' k-NN is
 # brute force (in the same call as the normals)
+EDGE_BEAMS = 2  # beams around an outline point where a nearer cluster occludes its edge
 GRID_PAIRS = 16_384  # query × reference points above which ``nearest`` uses the grid
 _NO_MATCH = 1e9
 
@@ -246,6 +248,7 @@ class Cloud:
     pose: tuple[float, float] | None = None
     radius: FloatArray | None = None
     outline: FloatArray | None = None
+    occluded: np.ndarray | None = None  # (n,) on the outline, another cluster nearer beside it
 
     def surface_normals(self) -> FloatArray:
         if self.normals is not None:
@@ -320,6 +323,7 @@ class TrackerConfig:
     noise: float = 0.05  # m, sensor noise: floor of every residual scale
     static_memory_time: float | None = None  # s, T of a known track (None: memory_time)
     outline: bool = True  # store each cloud's outline directions (``outline``)
+    outline_motion: bool = True  # and fuse its motion where a fit sees none (``outline``)
 
 
 def _joined(clusters: list[np.ndarray], rows: list[int]) -> np.ndarray:
@@ -399,13 +403,18 @@ def _overlap_masks(
 
 
 class _Ping(NamedTuple):
-    """One ping as the tracker uses it: ``ranges`` (n,) m from the sensor to each point."""
+    """One ping as the tracker uses it: ``ranges`` (n,) m from the sensor to each point;
+    with the beam grid (``Tracker.step``'s ``beams``), ``labels`` (n,) the clusters and
+    ``nearest`` (cells,) each beam's nearest point (``_kernels.nearest_per_beam``)."""
 
     time: float
     sensor: FloatArray
     pose: tuple[float, float] | None
     points: FloatArray
     ranges: FloatArray
+    beams: BeamGrid | None = None
+    labels: np.ndarray | None = None
+    nearest: np.ndarray | None = None
 
 
 class Tracker:
@@ -433,10 +442,12 @@ class Tracker:
         labels: np.ndarray,
         k: int,
         pose: tuple[float, float] | None = None,
+        beams: BeamGrid | None = None,
     ) -> np.ndarray:
         """Update the tracks with one ping's clusters; returns (n,) each point's track id
         (``seen``: each of those tracks and the indices of its points, sorted).
-        ``pose``: the sensor's (yaw, pitch) [rad] at this ping, for ``field_of_view``."""
+        ``pose``: the sensor's (yaw, pitch) [rad] at this ping, for ``field_of_view``;
+        ``beams``: each point's beam, for the outline's occlusion test (``_cloud``)."""
         cfg = self.config
         # unseen for longer than memory_time: dead before association (measured: a box's
         # track matched again 11 s after it was last seen, fitted across the gap)
@@ -447,6 +458,12 @@ class Tracker:
         order = np.argsort(labels, kind="stable")
         clusters = pieces(order, np.bincount(labels, minlength=k).tolist())
         ping = _Ping(time, sensor, pose, points, row_norms(points - sensor))
+        if beams is not None and cfg.outline and cfg.outline_motion:
+            from evade3d.perception import _kernels  # numba: imported on first use only
+
+            size = beams.rows * beams.cols
+            nearest_point = _kernels.nearest_per_beam(beams.cell, ping.ranges, size)
+            ping = ping._replace(beams=beams, labels=labels, nearest=nearest_point)
         cost, gate, same = self._costs(ping, clusters)
         members: dict[int, list[int]] = {}
         if cost.size:
@@ -510,7 +527,7 @@ class Tracker:
         clouds moved on in one call each (``_kernels.cluster_reach``, ``moved_clouds``)."""
         from evade3d.perception import _kernels  # numba: imported on first use only
 
-        time, sensor, pose, points, ranges = ping
+        time, sensor, pose, points, ranges = ping[:5]
         m, n = len(clusters), len(self.tracks)
         if not m or not n:
             return np.full((m, n), np.inf), np.zeros((m, n)), np.full((m, n), np.inf)
@@ -584,7 +601,7 @@ class Tracker:
         measured with the clustering distance alone, 1 m with the dense sonar: beams 50
         deg off a face's normal 1-2 m apart, most neighbourhoods incomplete); that radius
         in one numba call (``_kernels.joining_radius``: ``cluster_distance``'s arithmetic)."""
-        time, sensor, pose, points, ranges = ping
+        time, sensor, pose, points, ranges = ping[:5]
         from evade3d.perception import _kernels  # numba: imported on first use only
 
         kept = thin(idx)
@@ -600,7 +617,31 @@ class Tracker:
             outline = outline_directions(
                 own, sensor, ranges[kept], spacing, normals, in_view, thinned=kept is not idx
             )
-        return Cloud(time, own, sensor, normals=normals, pose=pose, radius=radius, outline=outline)
+        occluded = None
+        if outline is not None and ping.nearest is not None:
+            rows = np.flatnonzero(outline.any(axis=1))
+            occluded = np.zeros(len(own), dtype=bool)
+            occluded[rows] = _kernels.occluded(
+                kept[rows],
+                ping.beams.cell,
+                ranges,
+                ping.labels,
+                np.unique(ping.labels[idx]),
+                ping.nearest,
+                ping.beams.rows,
+                ping.beams.cols,
+                EDGE_BEAMS,
+            )
+        return Cloud(
+            time,
+            own,
+            sensor,
+            normals=normals,
+            pose=pose,
+            radius=radius,
+            outline=outline,
+            occluded=occluded,
+        )
 
     def memory_time(self, tr: Track) -> float:
         """T of this track: ``static_memory_time`` while its velocity is known
@@ -633,7 +674,12 @@ class Tracker:
         if primitive:
             self._share_normals(tr.clouds[-1], history, fit)
         inflation = len(history) + 1 if primitive else 1
-        tr.kf.update(fit.velocity, fit.directions, fit.variances * inflation)
+        z, directions, variances = fit.velocity, fit.directions, fit.variances
+        if primitive and cfg.outline_motion and directions.shape[1] < 3:
+            z, directions, variances = _with_outline_motion(
+                fit, list(tr.clouds)[-MODEL_PINGS:], cfg.noise
+            )
+        tr.kf.update(z, directions, variances * inflation)
 
     def _centroid_update(self, tr: Track, window: list[Cloud], ranges: FloatArray) -> None:
         """A track no model fits (a few beams a ping): its velocity from the straight-line
@@ -723,6 +769,19 @@ class Tracker:
         target = np.concatenate([tr.now(c, time) for c in history])
         ages = np.concatenate([np.full(len(c.points), time - c.time) for c in history])
         return point_to_plane(pts, target, ages, v, reach, cfg.noise)
+
+
+def _with_outline_motion(
+    fit: VelocityFit, window: list[Cloud], noise: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The fit's (velocity, directions, variances), completed along the directions it
+    does not observe by its clouds' outline motion there, where significant
+    (``outline.outline_motion``): one estimate of the track."""
+    free, speeds, variances = outline_motion(window, fit.directions, noise)
+    if not len(speeds):
+        return fit.velocity, fit.directions, fit.variances
+    z = fit.velocity - free @ (free.T @ fit.velocity) + free @ speeds
+    return z, np.hstack([fit.directions, free]), np.concatenate([fit.variances, variances])
 
 
 def _too_fast(fit: VelocityFit, max_speed: float) -> bool:
