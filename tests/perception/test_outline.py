@@ -235,6 +235,32 @@ def test_an_edge_beside_a_nearer_obstacle_is_occluded_and_a_free_one_is_not():
     assert free.sum() >= 3 and not cloud.occluded[free].any()
 
 
+def test_the_edge_kernel_finds_each_cloud_s_extreme_and_its_spacing():
+    from evade3d.perception import _kernels
+
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        sizes = rng.integers(0, 12, size=int(rng.integers(1, 6)))
+        points = rng.normal(size=(int(sizes.sum()), 3)) * 10.0
+        outline = rng.normal(size=points.shape) * (rng.random((len(points), 1)) < 0.6)
+        occluded = rng.random(len(points)) < 0.2
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        ends = np.cumsum(sizes)
+        h, var, edge = _kernels.edge_positions(points, ends, outline, occluded, u, 0.5)
+        for c, (start, stop) in enumerate(zip(ends - sizes, ends, strict=True)):
+            own = points[start:stop]
+            if len(own) < 2:
+                assert not edge[c]
+                continue
+            i = int(np.argmax(own @ u))
+            assert edge[c] == (outline[start + i] @ u > 0.0 and not occluded[start + i])
+            if edge[c]:
+                gap = np.delete(np.linalg.norm(own - own[i], axis=1), i).min()
+                assert h[c] == pytest.approx(own[i] @ u)
+                assert var[c] == pytest.approx(max(gap, 0.5) ** 2)
+
+
 def test_the_hull_kernel_gives_scipy_s_hull():
     from scipy.spatial import ConvexHull
 

@@ -1576,9 +1576,10 @@ def _warm_up() -> None:
     hull_outline(np.ascontiguousarray(p[:, :2]))
     for nrm in (p, np.empty((0, 3))):
         outline_steps(p, np.full(3, -5.0), np.ones(4), 0.1, nrm, 2.0, True, 0.1)
-
-
-_warm_up()
+    cells = np.arange(4, dtype=np.int64)
+    first = nearest_per_beam(cells, np.ones(4), 4)
+    occluded(cells[:2], cells, np.ones(4), cells, cells[:1], first, 2, 2, 1)
+    edge_positions(p, ends, p, bools, np.ones(3), 0.05)
 
 
 @_jit
@@ -1613,3 +1614,40 @@ def occluded(rows, cells, ranges, labels, own, first, n_rows, n_cols, reach):
                 if not mine:
                     out[a] = True
     return out
+
+
+@_jit
+def edge_positions(points, ends, outline, occluded, u, noise):
+    """Per cloud c (rows ``ends[c-1]:ends[c]`` of ``points``, ``ends[-1]`` = 0 first) its
+    extreme point along u (the first of equals): (m,) its height along u, (m,) its
+    variance (its nearest neighbour's distance, at least ``noise``, squared) and (m,)
+    bool whether it is the cloud's own edge facing u (on the outline facing u, not
+    ``occluded``; clouds of fewer than 2 points: not) (``outline.outline_motion``)."""
+    m = ends.shape[0]
+    height, variance = np.zeros(m), np.zeros(m)
+    edge = np.zeros(m, dtype=np.bool_)
+    start = 0
+    for c in range(m):
+        stop = ends[c]
+        if stop - start >= 2:
+            best, top = start, -np.inf
+            for i in range(start, stop):
+                along = points[i, 0] * u[0] + points[i, 1] * u[1] + points[i, 2] * u[2]
+                if along > top:
+                    best, top = i, along
+            facing = outline[best, 0] * u[0] + outline[best, 1] * u[1] + outline[best, 2] * u[2]
+            if facing > 0.0 and not occluded[best]:
+                gap = np.inf
+                for i in range(start, stop):
+                    if i != best:
+                        d = 0.0
+                        for j in range(3):
+                            d += (points[i, j] - points[best, j]) ** 2
+                        gap = min(gap, d)
+                spread = max(np.sqrt(gap), noise)
+                height[c], variance[c], edge[c] = top, spread * spread, True
+        start = stop
+    return height, variance, edge
+
+
+_warm_up()

@@ -23,11 +23,20 @@ points' gaps vary). Measured with a step outward instead (the point a spacing on
 across the image plane or along the surface, out of view): a static face seen 55° off
 its normal with the dense sonar kept outline points where the range or a corner of the
 field of view cut the thinned cloud, remembered 5 s later with radii up to r + 49 m.
+
+The outline also measures that motion (``outline_motion``): along a direction no fit
+observes, the cloud's extreme point moves with the obstacle where it is the obstacle's
+own edge (on the outline facing that way, not hidden by a nearer cluster in the beams
+beside it: ``_kernels.occluded``). Its slope over the pings is fused with the fit in
+one Kalman update (``tracking``). Measured (dense sonar, mixed class, 200 episodes ×
+seeds 2 and 7): boxes crossing at 4.6–5.9 m/s along their seen face were fitted by a
+plane at confidence 1.0 and flown into (episodes 89, 92, 179); with it they are not.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -107,12 +116,18 @@ def outline_motion(
     (``single``, and only where every cloud it uses had the occlusion test): that
     one. Kept where it exceeds χ²(1) at 99.9 % (a still obstacle is not moved).
     Returns (3, k) those directions, (k,) the velocity along each and (k,) its
-    variance; k = 0 if none."""
+    variance; k = 0 if none. The clouds' extremes in one numba call per direction
+    and side (``_kernels.edge_positions``)."""
     from evade3d.perception.kalman import GATE_CHI2
 
+    free = unobserved(observed)
+    used = [c for c in clouds if c.outline is not None]
     dirs, speeds, variances = [], [], []
-    for u in unobserved(observed).T:
-        ahead, behind = _edge_velocity(clouds, u, noise), _edge_velocity(clouds, -u, noise)
+    if not used or not free.shape[1]:
+        return np.array(dirs).reshape(-1, 3).T, np.array(speeds), np.array(variances)
+    stacked = _Stacked.of(used)
+    for u in free.T:
+        ahead, behind = stacked.edge_velocity(u, noise), stacked.edge_velocity(-u, noise)
         edges = [(v, w) for v, w, _ in (ahead, behind) if w is not None]
         if len(edges) == 2:
             (va, wa), (vb, wb) = ahead[:2], (-behind[0], behind[1])  # both along u
@@ -132,34 +147,53 @@ def outline_motion(
     return np.array(dirs).reshape(-1, 3).T, np.array(speeds), np.array(variances)
 
 
-def _edge_velocity(clouds: list, u: FloatArray, noise: float) -> tuple[float, float | None, bool]:
-    """(velocity, variance, tested) of the clouds' extreme along u where it is their own
-    edge facing u (``outline_motion``), by weighted least squares on time over at least
-    ``EDGE_PINGS`` of them, the variance scaled up by the residuals' reduced χ² where
-    above 1 (None with fewer); ``tested``: each of those clouds had the occlusion test."""
-    t, h, var = [], [], []
-    tested = True
-    for c in clouds:
-        if c.outline is None or len(c.points) < 2:
-            continue
-        along = c.points @ u
-        i = int(np.argmax(along))
-        if c.outline[i] @ u <= 0.0 or (c.occluded is not None and c.occluded[i]):
-            continue  # not the obstacle's own edge there
-        gap = np.sqrt(((c.points - c.points[i]) ** 2).sum(axis=1))
-        gap[i] = np.inf
-        t.append(c.time)
-        h.append(along[i])
-        var.append(max(float(gap.min()), noise) ** 2)
-        tested &= c.occluded is not None
-    if len(t) < EDGE_PINGS:
-        return 0.0, None, False
-    t, h, w = np.array(t), np.array(h), 1.0 / np.array(var)
-    tm, hm = (w @ t) / w.sum(), (w @ h) / w.sum()
-    spread = float(w @ (t - tm) ** 2)
-    if spread <= 0.0:
-        return 0.0, None, False
-    v = float(w @ ((t - tm) * (h - hm))) / spread
-    res = h - hm - v * (t - tm)
-    chi2 = float(w @ res**2) / (len(t) - 2)
-    return v, max(chi2, 1.0) / spread, tested
+class _Stacked(NamedTuple):
+    """Clouds with an outline in one array each: points, outline directions, occluded
+    flags (False where a cloud had no occlusion test), and per cloud its end row, time
+    and whether it had the test."""
+
+    points: FloatArray
+    outline: FloatArray
+    occluded: np.ndarray
+    ends: np.ndarray
+    times: FloatArray
+    tested: np.ndarray
+
+    @classmethod
+    def of(cls, clouds: list) -> _Stacked:
+        return cls(
+            np.concatenate([c.points for c in clouds]),
+            np.concatenate([c.outline for c in clouds]),
+            np.concatenate(
+                [
+                    c.occluded if c.occluded is not None else np.zeros(len(c.points), bool)
+                    for c in clouds
+                ]
+            ),
+            np.cumsum([len(c.points) for c in clouds]),
+            np.array([c.time for c in clouds], dtype=float),
+            np.array([c.occluded is not None for c in clouds]),
+        )
+
+    def edge_velocity(self, u: FloatArray, noise: float) -> tuple[float, float | None, bool]:
+        """(velocity, variance, tested) of the clouds' extreme along u where it is their
+        own edge facing u (``outline_motion``), by weighted least squares on time over at
+        least ``EDGE_PINGS`` of them, the variance scaled up by the residuals' reduced χ²
+        where above 1 (None with fewer); ``tested``: each of those clouds had the
+        occlusion test."""
+        from evade3d.perception import _kernels  # numba: imported on first use only
+
+        h, var, edge = _kernels.edge_positions(
+            self.points, self.ends, self.outline, self.occluded, np.ascontiguousarray(u), noise
+        )
+        if np.count_nonzero(edge) < EDGE_PINGS:
+            return 0.0, None, False
+        t, h, w = self.times[edge], h[edge], 1.0 / var[edge]
+        tm, hm = (w @ t) / w.sum(), (w @ h) / w.sum()
+        spread = float(w @ (t - tm) ** 2)
+        if spread <= 0.0:
+            return 0.0, None, False
+        v = float(w @ ((t - tm) * (h - hm))) / spread
+        res = h - hm - v * (t - tm)
+        chi2 = float(w @ res**2) / (len(t) - 2)
+        return v, max(chi2, 1.0) / spread, bool(self.tested[edge].all())
