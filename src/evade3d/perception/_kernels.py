@@ -1579,7 +1579,10 @@ def _warm_up() -> None:
     cells = np.arange(4, dtype=np.int64)
     first = nearest_per_beam(cells, np.ones(4), 4)
     occluded(cells[:2], cells, np.ones(4), cells, cells[:1], first, 2, 2, 1)
-    edge_positions(p, ends, p, bools, np.ones(3), 0.05)
+    times = np.arange(2.0)
+    outline_speeds(
+        p, ends, p, bools, times, bools[:2], np.eye(3)[:, :2], 0.05, (3, 3.0, 10.8, True)
+    )
 
 
 @_jit
@@ -1648,6 +1651,80 @@ def edge_positions(points, ends, outline, occluded, u, noise):
                 height[c], variance[c], edge[c] = top, spread * spread, True
         start = stop
     return height, variance, edge
+
+
+@_jit
+def edge_velocity(points, ends, outline, occluded, times, tested, u, noise, min_pings):
+    """(velocity, variance, tested) along u of the clouds' edge facing u
+    (``edge_positions``): the weighted least-squares slope of its heights on time over at
+    least ``min_pings`` clouds, the variance scaled up by the residuals' reduced χ² where
+    above 1; variance −1 with fewer clouds or no spread in time; ``tested``: each of those
+    clouds had the occlusion test."""
+    height, variance, edge = edge_positions(points, ends, outline, occluded, u, noise)
+    n = 0
+    sw, swt, swh = 0.0, 0.0, 0.0
+    all_tested = True
+    for c in range(edge.shape[0]):
+        if edge[c]:
+            w = 1.0 / variance[c]
+            n += 1
+            sw += w
+            swt += w * times[c]
+            swh += w * height[c]
+            all_tested &= tested[c]
+    if n < min_pings:
+        return 0.0, -1.0, False
+    tm, hm = swt / sw, swh / sw
+    spread, cross = 0.0, 0.0
+    for c in range(edge.shape[0]):
+        if edge[c]:
+            w = 1.0 / variance[c]
+            spread += w * (times[c] - tm) ** 2
+            cross += w * (times[c] - tm) * (height[c] - hm)
+    if spread <= 0.0:
+        return 0.0, -1.0, False
+    v = cross / spread
+    chi2 = 0.0
+    for c in range(edge.shape[0]):
+        if edge[c]:
+            chi2 += (height[c] - hm - v * (times[c] - tm)) ** 2 / variance[c]
+    chi2 /= n - 2
+    return v, max(chi2, 1.0) / spread, all_tested
+
+
+@_jit
+def outline_speeds(points, ends, outline, occluded, times, tested, free, noise, rules):
+    """Per column u of ``free`` (3, k) the outline's velocity along u, its variance and
+    whether it is kept (``outline.outline_motion``: both edges agreeing within
+    ``agree_sigmas``, fused; one tested edge if ``single``; above ``gate`` χ²(1));
+    ``rules`` = (min_pings, agree_sigmas, gate, single)."""
+    min_pings, agree_sigmas, gate, single = rules
+    k = free.shape[1]
+    speeds, variances = np.zeros(k), np.zeros(k)
+    kept = np.zeros(k, dtype=np.bool_)
+    for j in range(k):
+        u = np.ascontiguousarray(free[:, j])
+        va, wa, ta = edge_velocity(
+            points, ends, outline, occluded, times, tested, u, noise, min_pings
+        )
+        vb, wb, tb = edge_velocity(
+            points, ends, outline, occluded, times, tested, -u, noise, min_pings
+        )
+        vb = -vb  # along u
+        if wa > 0.0 and wb > 0.0:
+            if (va - vb) ** 2 > agree_sigmas**2 * (wa + wb):
+                continue
+            var = 1.0 / (1.0 / wa + 1.0 / wb)
+            v = var * (va / wa + vb / wb)
+        elif wa > 0.0 and single and ta:
+            v, var = va, wa
+        elif wb > 0.0 and single and tb:
+            v, var = vb, wb
+        else:
+            continue
+        if v * v / var > gate:
+            speeds[j], variances[j], kept[j] = v, var, True
+    return speeds, variances, kept
 
 
 _warm_up()

@@ -36,7 +36,6 @@ plane at confidence 1.0 and flown into (episodes 89, 92, 179); with it they are 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
 
 import numpy as np
 
@@ -116,84 +115,27 @@ def outline_motion(
     (``single``, and only where every cloud it uses had the occlusion test): that
     one. Kept where it exceeds χ²(1) at 99.9 % (a still obstacle is not moved).
     Returns (3, k) those directions, (k,) the velocity along each and (k,) its
-    variance; k = 0 if none. The clouds' extremes in one numba call per direction
-    and side (``_kernels.edge_positions``)."""
+    variance; k = 0 if none. In one numba call (``_kernels.outline_speeds``)."""
+    from evade3d.perception import _kernels  # numba: imported on first use only
     from evade3d.perception.kalman import GATE_CHI2
 
-    free = unobserved(observed)
     used = [c for c in clouds if c.outline is not None]
-    dirs, speeds, variances = [], [], []
-    if not used or not free.shape[1]:
-        return np.array(dirs).reshape(-1, 3).T, np.array(speeds), np.array(variances)
-    stacked = _Stacked.of(used)
-    for u in free.T:
-        ahead, behind = stacked.edge_velocity(u, noise), stacked.edge_velocity(-u, noise)
-        edges = [(v, w) for v, w, _ in (ahead, behind) if w is not None]
-        if len(edges) == 2:
-            (va, wa), (vb, wb) = ahead[:2], (-behind[0], behind[1])  # both along u
-            if (va - vb) ** 2 > EDGE_AGREE_SIGMAS**2 * (wa + wb):
-                continue
-            var = 1.0 / (1.0 / wa + 1.0 / wb)
-            v = var * (va / wa + vb / wb)
-        elif len(edges) == 1 and single and (ahead[2] if ahead[1] is not None else behind[2]):
-            v, var = ahead[:2] if ahead[1] is not None else (-behind[0], behind[1])
-        else:
-            continue
-        if v * v / var <= GATE_CHI2[1]:
-            continue
-        dirs.append(u)
-        speeds.append(v)
-        variances.append(var)
-    return np.array(dirs).reshape(-1, 3).T, np.array(speeds), np.array(variances)
-
-
-class _Stacked(NamedTuple):
-    """Clouds with an outline in one array each: points, outline directions, occluded
-    flags (False where a cloud had no occlusion test), and per cloud its end row, time
-    and whether it had the test."""
-
-    points: FloatArray
-    outline: FloatArray
-    occluded: np.ndarray
-    ends: np.ndarray
-    times: FloatArray
-    tested: np.ndarray
-
-    @classmethod
-    def of(cls, clouds: list) -> _Stacked:
-        return cls(
-            np.concatenate([c.points for c in clouds]),
-            np.concatenate([c.outline for c in clouds]),
-            np.concatenate(
-                [
-                    c.occluded if c.occluded is not None else np.zeros(len(c.points), bool)
-                    for c in clouds
-                ]
-            ),
-            np.cumsum([len(c.points) for c in clouds]),
-            np.array([c.time for c in clouds], dtype=float),
-            np.array([c.occluded is not None for c in clouds]),
-        )
-
-    def edge_velocity(self, u: FloatArray, noise: float) -> tuple[float, float | None, bool]:
-        """(velocity, variance, tested) of the clouds' extreme along u where it is their
-        own edge facing u (``outline_motion``), by weighted least squares on time over at
-        least ``EDGE_PINGS`` of them, the variance scaled up by the residuals' reduced χ²
-        where above 1 (None with fewer); ``tested``: each of those clouds had the
-        occlusion test."""
-        from evade3d.perception import _kernels  # numba: imported on first use only
-
-        h, var, edge = _kernels.edge_positions(
-            self.points, self.ends, self.outline, self.occluded, np.ascontiguousarray(u), noise
-        )
-        if np.count_nonzero(edge) < EDGE_PINGS:
-            return 0.0, None, False
-        t, h, w = self.times[edge], h[edge], 1.0 / var[edge]
-        tm, hm = (w @ t) / w.sum(), (w @ h) / w.sum()
-        spread = float(w @ (t - tm) ** 2)
-        if spread <= 0.0:
-            return 0.0, None, False
-        v = float(w @ ((t - tm) * (h - hm))) / spread
-        res = h - hm - v * (t - tm)
-        chi2 = float(w @ res**2) / (len(t) - 2)
-        return v, max(chi2, 1.0) / spread, bool(self.tested[edge].all())
+    if len(used) < EDGE_PINGS:  # no edge can have enough pings
+        return np.empty((3, 0)), np.empty(0), np.empty(0)
+    free = unobserved(observed)
+    if not free.shape[1]:
+        return free, np.empty(0), np.empty(0)
+    speeds, variances, kept = _kernels.outline_speeds(
+        np.concatenate([c.points for c in used]),
+        np.cumsum([len(c.points) for c in used]),
+        np.concatenate([c.outline for c in used]),
+        np.concatenate(
+            [c.occluded if c.occluded is not None else np.zeros(len(c.points), bool) for c in used]
+        ),
+        np.array([c.time for c in used], dtype=float),
+        np.array([c.occluded is not None for c in used]),
+        np.ascontiguousarray(free),
+        noise,
+        (EDGE_PINGS, EDGE_AGREE_SIGMAS, float(GATE_CHI2[1]), single),
+    )
+    return free[:, kept], speeds[kept], variances[kept]
