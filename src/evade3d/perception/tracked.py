@@ -212,7 +212,6 @@ class TrackedPerception:
         if kept is not None:  # ``min_obstacle_extent``: lone returns dropped as noise
             points = points[kept]
             labels, k = renumbered(labels[kept])
-        if kept is not None:
             beams = BeamGrid(beams.rows, beams.cols, beams.cell[kept])
         ids = self.tracker.step(time, position, points, labels, k, pose=(psi, theta), beams=beams)
         tracks = {tr.id: tr for tr in self.tracker.tracks}
