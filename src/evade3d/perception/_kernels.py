@@ -1609,12 +1609,7 @@ def occluded(rows, cells, ranges, labels, own, first, n_rows, n_cols, reach):
         for r in range(max(row - reach, 0), min(row + reach + 1, n_rows)):
             for c in range(max(col - reach, 0), min(col + reach + 1, n_cols)):
                 j = first[r * n_cols + c]
-                if j < 0 or ranges[j] >= ranges[i]:
-                    continue
-                mine = False
-                for label in own:
-                    mine |= labels[j] == label
-                if not mine:
+                if j >= 0 and ranges[j] < ranges[i] and not np.any(own == labels[j]):
                     out[a] = True
     return out
 
@@ -1661,35 +1656,18 @@ def edge_velocity(points, ends, outline, occluded, times, tested, u, noise, min_
     above 1; variance −1 with fewer clouds or no spread in time; ``tested``: each of those
     clouds had the occlusion test."""
     height, variance, edge = edge_positions(points, ends, outline, occluded, u, noise)
-    n = 0
-    sw, swt, swh = 0.0, 0.0, 0.0
-    all_tested = True
-    for c in range(edge.shape[0]):
-        if edge[c]:
-            w = 1.0 / variance[c]
-            n += 1
-            sw += w
-            swt += w * times[c]
-            swh += w * height[c]
-            all_tested &= tested[c]
-    if n < min_pings:
+    if np.count_nonzero(edge) < min_pings:
         return 0.0, -1.0, False
-    tm, hm = swt / sw, swh / sw
-    spread, cross = 0.0, 0.0
-    for c in range(edge.shape[0]):
-        if edge[c]:
-            w = 1.0 / variance[c]
-            spread += w * (times[c] - tm) ** 2
-            cross += w * (times[c] - tm) * (height[c] - hm)
+    t, h, w = times[edge], height[edge], 1.0 / variance[edge]
+    dt = t - (w @ t) / w.sum()
+    dh = h - (w @ h) / w.sum()
+    spread = w @ (dt * dt)
     if spread <= 0.0:
         return 0.0, -1.0, False
-    v = cross / spread
-    chi2 = 0.0
-    for c in range(edge.shape[0]):
-        if edge[c]:
-            chi2 += (height[c] - hm - v * (times[c] - tm)) ** 2 / variance[c]
-    chi2 /= n - 2
-    return v, max(chi2, 1.0) / spread, all_tested
+    v = (w @ (dt * dh)) / spread
+    res = dh - v * dt
+    chi2 = (w @ (res * res)) / (t.shape[0] - 2)
+    return v, max(chi2, 1.0) / spread, bool(tested[edge].all())
 
 
 @_jit
