@@ -106,6 +106,7 @@ class ControllerConfig(Model):
     track_widen_time: NonNegative = 10.0  # s, radius += min(2σ_v·this, r) per point
     track_outline: bool = True  # on a track's outline σ_v also along it (perception/outline.py)
     track_outline_motion: bool = True  # and its motion fused where fits see none (outline.py)
+    track_merge_velocity: bool = True  # a dropped duplicate track's velocity kept (tracking)
     min_obstacle_extent: NonNegative = 0.0  # m, smallest obstacle: isolated returns are noise
 
 

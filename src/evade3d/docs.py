@@ -111,6 +111,12 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {
         "observe is also measured by the motion of its outline's two edges there, where "
         "they agree and the motion is significant",
     ),
+    "controller.track_merge_velocity": (
+        "",
+        "a track dropped as the duplicate of another (one cluster sees both again: two "
+        "faces of one box) leaves its velocity estimate to the survivor, fused along the "
+        "directions it observed where consistent; false: dropped with it",
+    ),
     "controller.min_obstacle_extent": (
         "m",
         "the smallest extent of any obstacle (a stated assumption; 0: none): where such an "

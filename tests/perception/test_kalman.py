@@ -77,3 +77,36 @@ def test_compiled_std_along_equals_numpy():
             np.testing.assert_array_equal(kf.std_along(x), ref.std_along(x))
     kf.P = ref.P = np.asfortranarray(kf.P)
     np.testing.assert_array_equal(kf.std_along(dirs), ref.std_along(dirs))
+
+
+def _face_filters() -> tuple[VelocityKF, VelocityKF]:
+    """Two tracks' filters of one box face moving at (-2.5, 5, 0) m/s, its normal x: one
+    has also seen the motion along the face (y, by its outline), the other has not."""
+    both, normal_only = VelocityKF(3.0, 0.05), VelocityKF(3.0, 0.05)
+    for _ in range(4):
+        both.update(np.array([-2.5, 5.0, 0.0]), np.eye(3)[:, :2], np.array([1e-4, 1e-2]))
+    normal_only.update(np.array([-2.5, 0.0, 0.0]), np.eye(3)[:, :1], np.array([1e-4]))
+    return both, normal_only
+
+
+def test_absorbing_a_duplicate_keeps_what_only_it_had_observed():
+    both, survivor = _face_filters()
+    assert survivor.std_along(np.eye(3))[1] > 2.9  # y at the prior
+    assert survivor.absorb(both)
+    assert abs(survivor.v[1] - 5.0) < 0.05 and survivor.std_along(np.eye(3))[1] < 0.2
+    assert abs(survivor.v[0] + 2.5) < 0.01
+    assert survivor.std_along(np.eye(3))[2] > 2.9  # z: neither observed it
+    assert survivor.updates == 1 + 4
+
+
+def test_an_inconsistent_duplicate_is_not_absorbed_and_starts_no_restart():
+    _, survivor = _face_filters()
+    wrong = VelocityKF(3.0, 0.05)
+    wrong.update(np.array([-0.5, 1.0, 0.0]), np.eye(3)[:, :2], np.array([1e-4, 1e-3]))
+    before = (survivor.v.copy(), survivor.P.copy(), survivor.updates)
+    for _ in range(3):  # three in a row would restart a filter's fits
+        assert not survivor.absorb(wrong)
+    np.testing.assert_array_equal(survivor.v, before[0])
+    np.testing.assert_array_equal(survivor.P, before[1])
+    assert survivor.updates == before[2] and survivor.rejected == 0
+    assert not survivor.absorb(VelocityKF(3.0, 0.05))  # nothing observed: nothing to take

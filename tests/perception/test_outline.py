@@ -217,6 +217,21 @@ def test_outline_motion_takes_agreeing_edges_or_one_tested_edge_and_nothing_stil
     assert outline_motion(untested, normal, 0.05)[1].size == 0
 
 
+def test_an_edge_is_followed_over_the_newest_run_of_pings_only():
+    # traced, dense gap 156 (sweep seed 1): a still wall's bottom edge seen at 18-21 s,
+    # its window's sill at 46-47 s (another part in view), their slope a wall rising at
+    # 6.2 m/s
+    from evade3d.perception.outline import EDGE_GAP, outline_motion
+
+    normal = np.array([[1.0], [0.0], [0.0]])
+    clouds = _edge_clouds([10.0] * 3 + [4.0] * 3, [0.0] * 3 + [-6.0] * 3, tested=True)
+    dirs, speed, _ = outline_motion(clouds, normal, 0.05)  # 1 s apart: the edges moved
+    assert speed.size == 1 and abs(dirs[1, 0]) > 0.99 and speed[0] * dirs[1, 0] < -1.0
+    for k, c in enumerate(clouds[3:]):
+        c.time = 2.0 + EDGE_GAP + 0.5 + k  # the same clouds, the last three after a gap
+    assert outline_motion(clouds, normal, 0.05)[1].size == 0
+
+
 def test_an_edge_beside_a_nearer_obstacle_is_occluded_and_a_free_one_is_not():
     wall = BoxConfig(shape="box", center=(60.0, 0.0, 50.0), size=(4.0, 30.0, 20.0))
     pillar = BoxConfig(shape="box", center=(30.0, -9.0, 50.0), size=(4.0, 8.0, 40.0))

@@ -471,3 +471,44 @@ def test_a_sparse_crossing_cylinder_gets_its_velocity_from_its_centroids():
     cosine = along / np.linalg.norm(v, axis=1)
     assert np.all(along > 0.4 * speed) and np.all(cosine > 0.95), (v, truth)
     assert ep.reached_goal and not ep.collided
+
+
+def _face_patch(y0: float, y1: float, x: float) -> np.ndarray:
+    y, z = np.meshgrid(np.arange(y0, y1 + 1e-9, 0.5), np.arange(-5.0, 5.0 + 1e-9, 0.5))
+    return np.column_stack([np.full(y.size, x), y.ravel(), z.ravel()])
+
+
+@pytest.mark.parametrize("merge", [True, False])
+def test_a_dropped_duplicate_track_leaves_its_velocity_to_the_survivor(merge):
+    # dense overtaking 18 (sweep seed 0, traced): a box's face seen as two tracks; the one
+    # that knew the motion along the face (4 estimates) was dropped as the other's
+    # duplicate when one cluster saw both again, the survivor (1 estimate, that motion at
+    # the prior) was forgotten out of view 10 s later, and the box was met again unknown
+    from evade3d.perception.tracking import Tracker, TrackerConfig
+
+    tracker = Tracker(
+        TrackerConfig(
+            ray_spacing=0.005,
+            max_speed=6.0,
+            accel_std=0.05,
+            memory_time=10.0,
+            registration="surface",
+            merge_velocity=merge,
+        )
+    )
+    first, second = _face_patch(-10.0, 0.0, 100.0), _face_patch(2.0, 12.0, 100.0)
+    labels = np.r_[np.zeros(len(first), int), np.ones(len(second), int)]
+    tracker.step(0.0, np.zeros(3), np.vstack([first, second]), labels, 2)
+    normal_only, both = tracker.tracks
+    both.kf.v, both.kf.P = np.array([-2.5, 5.0, 0.0]), np.diag([1e-4, 1e-2, 9.0])
+    normal_only.kf.v, normal_only.kf.P = np.array([-2.5, 0.0, 0.0]), np.diag([1e-4, 9.0, 9.0])
+    both.kf.updates, normal_only.kf.updates = 4, 1
+    whole = _face_patch(-5.0, 17.0, 97.5)  # one second on, one cluster: the whole face
+    ids = tracker.step(1.0, np.zeros(3), whole, np.zeros(len(whole), int), 1)
+    assert [tr.id for tr in tracker.tracks] == [normal_only.id] and set(ids) == {normal_only.id}
+    sd_y = normal_only.kf.std_along(np.eye(3))[1]
+    if merge:
+        assert abs(normal_only.velocity[1] - 5.0) < 0.05 and sd_y < 0.2
+        assert normal_only.updates == 5
+    else:  # the former: what only the dropped track knew is lost
+        assert normal_only.velocity[1] == 0.0 and sd_y > 2.9

@@ -104,6 +104,23 @@ class VelocityKF:
         self.updates += 1
         return True
 
+    def absorb(self, other: VelocityKF) -> bool:
+        """Fuse another filter's estimate of the same velocity (a duplicate track's, from
+        other points): along the directions it has observed (P below ``NEAR_PRIOR`` ×
+        its prior), gated like a measurement; an outlier is left out and does not count
+        toward a restart. If fused, its estimates count as fused here too (``updates``)."""
+        lam, vec = np.linalg.eigh(other.P)
+        seen = lam < NEAR_PRIOR * other.prior_var
+        if not seen.any():
+            return False
+        step = self._compiled_step if self.compiled else self._step
+        _, fused, v, P = step(other.v, vec[:, seen].T, lam[seen], False)
+        if not fused:
+            return False
+        self.v, self.P = v, P
+        self.updates += other.updates
+        return True
+
     def _compiled_step(self, z, H, variances, restart):
         from evade3d.perception import _kernels  # numba: imported on first use only
 

@@ -91,6 +91,7 @@ def outline_directions(
 EDGE_PINGS = 3  # clouds with an edge along a direction on the outline, at least
 EDGE_AGREE_SIGMAS = 3.0  # the two edges' velocities differ by less: a rigid motion
 EDGE_RANK = 1e-6  # singular values of a fit's directions below this: not observed
+EDGE_GAP = 2.0  # s, clouds further apart than this may show another edge of the obstacle
 
 
 def unobserved(directions: FloatArray) -> FloatArray:
@@ -101,14 +102,27 @@ def unobserved(directions: FloatArray) -> FloatArray:
     return u[:, int(np.count_nonzero(s > EDGE_RANK)) :]
 
 
+def newest_run(clouds: list, gap: float) -> list:
+    """The newest of ``clouds`` (oldest first) back to the first gap longer than
+    ``gap`` seconds."""
+    start = len(clouds) - 1
+    while start > 0 and clouds[start].time - clouds[start - 1].time <= gap:
+        start -= 1
+    return clouds[max(start, 0) :]
+
+
 def outline_motion(
     clouds: list, observed: FloatArray, noise: float, single: bool = True
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The motion of a track's outline along what its fit does not observe (``observed``
-    (3, r)). For each such direction u, the clouds (``tracking.Cloud``, oldest first)
-    whose extreme point along +u (or −u) is on their outline facing that way and not
-    occluded (the obstacle's own edge: not the field of view's border, not where a
-    nearer obstacle hides it) give that edge's position; its velocity is their
+    (3, r)), over the newest run of its clouds (``tracking.Cloud``, oldest first) with
+    no two more than ``EDGE_GAP`` apart: across a longer gap another part of the
+    obstacle may be in view, its extreme another edge (traced, dense `gap` 156 of sweep
+    seed 1: a wall's bottom edge at 200 m depth seen at 18–21 s, its window's sill at
+    30.5 m at 46–47 s, and the still wall rising at 6.2 m/s). For each such direction
+    u, the clouds whose extreme point along +u (or −u) is on their outline facing that
+    way and not occluded (the obstacle's own edge: not the field of view's border, not
+    where a nearer obstacle hides it) give that edge's position; its velocity is their
     weighted least-squares slope on time, each position's error its cloud's spacing
     there (the extreme's nearest neighbour, at least ``noise``). Both edges: their
     velocities must agree within ``EDGE_AGREE_SIGMAS`` (a rigid motion), fused; one
@@ -119,7 +133,7 @@ def outline_motion(
     from evade3d.perception import _kernels  # numba: imported on first use only
     from evade3d.perception.kalman import GATE_CHI2
 
-    used = [c for c in clouds if c.outline is not None]
+    used = newest_run([c for c in clouds if c.outline is not None], EDGE_GAP)
     if len(used) < EDGE_PINGS:  # no edge can have enough pings
         return np.empty((3, 0)), np.empty(0), np.empty(0)
     free = unobserved(observed)

@@ -192,6 +192,7 @@ class TrackedPerception:
                 noise=max(config.noise_std, 1e-3),
                 outline=cfg.track_outline,
                 outline_motion=cfg.track_outline and cfg.track_outline_motion,
+                merge_velocity=cfg.track_merge_velocity,
             ),
             field_of_view=self.in_field_of_view,
         )

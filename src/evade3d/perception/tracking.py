@@ -40,7 +40,11 @@ where it was plus the track's velocity times its age. Per ping (``Tracker.step``
    it (an oblique wall split by the clustering rule) and joins its measurement; a
    track left over that a matched cluster sees again (by the medians, not the contact
    cost: an adjacent patch does not show the track's points) is a duplicate and is
-   dropped (merge); every other cluster is born as a new track;
+   dropped (merge), its velocity estimate fused into the track of that cluster where
+   consistent (``VelocityKF.absorb``; traced, dense `overtaking` 18: two faces' tracks
+   of one box, the one that knew its motion along the face dropped, the survivor
+   forgotten out of view; docs/evade3d-method.md); every other cluster is born as a
+   new track;
 4. estimate each matched track's velocity (``registration``: ``surface``,
    ``point-to-plane`` or ``point-to-point``) and fuse it in its filter, unless its
    speed along an observed direction exceeds the known maximum obstacle speed by more
@@ -324,6 +328,7 @@ class TrackerConfig:
     static_memory_time: float | None = None  # s, T of a known track (None: memory_time)
     outline: bool = True  # store each cloud's outline directions (``outline``)
     outline_motion: bool = True  # and fuse its motion where a fit sees none (``outline``)
+    merge_velocity: bool = True  # a dropped duplicate's velocity fused into its survivor
 
 
 def _joined(clusters: list[np.ndarray], rows: list[int]) -> np.ndarray:
@@ -492,6 +497,11 @@ class Tracker:
             self._update(self.tracks[c], cloud, ping.ranges[thin(idx)])
             track_of_point[idx] = self.tracks[c].id
             self.seen.append((self.tracks[c], idx))
+        if cfg.merge_velocity:
+            for d in sorted(dup):  # its survivor: the track of the cluster it sees again
+                r = min((r for r in matched if same[r, d] <= gate[r, d]), key=lambda r: same[r, d])
+                survivor = next(c for c, rs in members.items() if r in rs)
+                self.tracks[survivor].kf.absorb(self.tracks[d].kf)
         survivors = [
             tr
             for c, tr in enumerate(self.tracks)
@@ -527,7 +537,7 @@ class Tracker:
         clouds moved on in one call each (``_kernels.cluster_reach``, ``moved_clouds``)."""
         from evade3d.perception import _kernels  # numba: imported on first use only
 
-        time, sensor, pose, points, ranges = ping[:5]
+        time, points, ranges = ping.time, ping.points, ping.ranges
         m, n = len(clusters), len(self.tracks)
         if not m or not n:
             return np.full((m, n), np.inf), np.zeros((m, n)), np.full((m, n), np.inf)
@@ -601,7 +611,8 @@ class Tracker:
         measured with the clustering distance alone, 1 m with the dense sonar: beams 50
         deg off a face's normal 1-2 m apart, most neighbourhoods incomplete); that radius
         in one numba call (``_kernels.joining_radius``: ``cluster_distance``'s arithmetic)."""
-        time, sensor, pose, points, ranges = ping[:5]
+        time, sensor, pose = ping.time, ping.sensor, ping.pose
+        points, ranges = ping.points, ping.ranges
         from evade3d.perception import _kernels  # numba: imported on first use only
 
         kept = thin(idx)
