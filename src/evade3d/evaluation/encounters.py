@@ -20,6 +20,8 @@ depth. Classes:
   course converging at 10–30° (a course parallel to the vehicle's would run over the
   goal later, which the validity rule below forbids).
 - ``mixed``: a static field at half density and one moving encounter of a random type.
+  Obstacles do not meet one another: the moving one may pass through a still one (in
+  about half of the episodes, somewhere in ``max_time``, mostly far from the vehicle).
 
 Valid by construction: obstacles are drawn again (rejection sampling, same stream)
 until the start is at least ``start_clearance`` from every surface at t = 0 and a
