@@ -484,11 +484,11 @@ class Tracker:
             if cost[r, best] <= gate[r, best]:
                 members[best].append(r)
                 matched.add(r)
-        dup = {
-            c
-            for c in range(len(self.tracks))
-            if c not in members and any(same[r, c] <= gate[r, c] for r in matched)
-        }
+        dup: dict[int, int] = {}  # a duplicate track: the matched cluster nearest to it
+        for c in range(len(self.tracks)):
+            again = [r for r in matched if c not in members and same[r, c] <= gate[r, c]]
+            if again:
+                dup[c] = min(again, key=lambda r: same[r, c])
         track_of_point = np.full(len(points), -1, dtype=np.int64)
         self.seen = []
         for c, rs in members.items():
@@ -498,10 +498,9 @@ class Tracker:
             track_of_point[idx] = self.tracks[c].id
             self.seen.append((self.tracks[c], idx))
         if cfg.merge_velocity:
-            for d in sorted(dup):  # its survivor: the track of the cluster it sees again
-                r = min((r for r in matched if same[r, d] <= gate[r, d]), key=lambda r: same[r, d])
-                survivor = next(c for c, rs in members.items() if r in rs)
-                self.tracks[survivor].kf.absorb(self.tracks[d].kf)
+            track_of = {r: c for c, rs in members.items() for r in rs}
+            for d, r in sorted(dup.items()):  # into the track of the cluster it sees again
+                self.tracks[track_of[r]].kf.absorb(self.tracks[d].kf)
         survivors = [
             tr
             for c, tr in enumerate(self.tracks)
