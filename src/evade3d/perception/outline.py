@@ -105,10 +105,12 @@ def unobserved(directions: FloatArray) -> FloatArray:
 def newest_run(clouds: list, gap: float) -> list:
     """The newest of ``clouds`` (oldest first) back to the first gap longer than
     ``gap`` seconds."""
+    if not clouds:
+        return clouds
     start = len(clouds) - 1
     while start > 0 and clouds[start].time - clouds[start - 1].time <= gap:
         start -= 1
-    return clouds[max(start, 0) :]
+    return clouds[start:]
 
 
 def outline_motion(

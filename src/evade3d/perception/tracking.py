@@ -486,7 +486,9 @@ class Tracker:
                 matched.add(r)
         dup: dict[int, int] = {}  # a duplicate track: the matched cluster nearest to it
         for c in range(len(self.tracks)):
-            again = [r for r in matched if c not in members and same[r, c] <= gate[r, c]]
+            if c in members:
+                continue
+            again = [r for r in matched if same[r, c] <= gate[r, c]]
             if again:
                 dup[c] = min(again, key=lambda r: same[r, c])
         track_of_point = np.full(len(points), -1, dtype=np.int64)
