@@ -650,8 +650,8 @@ def test_with_nothing_seen_it_turns_no_faster_than_a_narrow_sonar_can_look():
     "1,400 of 1,400; dense moving 1,000 of 1,000; dense gap 75 goals against 76) and more "
     "side flips (3.80 -> 4.59 % paper, 2.71 -> 3.00 % dense, head-on 5.4 %); not kept. "
     "Third try on 2c84064 (also clear of unknown points, watch 0): dense moving seeds 0-8, 6 "
-    "collisions against 3; with the view-edge scan too, seeds 0-9, 8 against 4 "
-    "; only when heading away from the goal, 7 against 4 (docs/evade3d-method.md, 'Near "
+    "collisions against 3; with the view-edge scan too, seeds 0-9, 8 against 4; "
+    "only when heading away from the goal, 7 against 4 (docs/evade3d-method.md, 'Near "
     "the goal')",
 )
 def test_in_free_water_heading_away_from_the_goal_it_turns_back():
