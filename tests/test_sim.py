@@ -149,3 +149,44 @@ def test_side_flips_count_sign_changes_of_the_yaw_offset_while_avoiding():
     start = zig.side_flips()
     # offsets from the start heading (pi/2): -, -, +, -, +  ->  3 flips
     assert start["avoiding_steps"] == 5 and start["side_flips"] == 3
+
+
+def test_a_collision_names_the_obstacle_hit_and_what_the_sonar_saw_of_it():
+    # method none flies straight at a wall 150 m ahead (obstacle 1; a sphere far to the
+    # side is obstacle 0): every ping with the wall in range sees it, the colliding one too
+    from evade3d.config import BoxConfig
+
+    wall = BoxConfig(shape="box", center=(0.0, 150.0, 30.0), size=(200.0, 10.0, 200.0))
+    aside = SphereConfig(shape="sphere", center=(400.0, 0.0, 30.0), radius=5.0)
+    sc = small_scenario(
+        obstacles=[aside, wall],
+        controller={"method": "none"},
+        vehicle={"velocity": (0.0, 10.0, 0.0), "process_noise": 0.0},
+    )
+    ep = simulate(sc, seed=0)
+    assert ep.collided and ep.collider == 1
+    seen = ep.collider_sightings()
+    in_range = np.count_nonzero(145.0 - ep.positions[:-1, 1] <= sc.sonar.range)  # face at 145 m
+    assert in_range >= 5 and seen["collider_pings"] == in_range
+    assert seen["collider_last_seen_s"] == 0.0
+    assert ep.summary()["collider_pings"] == seen["collider_pings"]
+
+
+def test_an_obstacle_from_behind_is_hit_unseen():
+    # a sphere overtaking from straight behind at 20 m/s: the forward-looking sonar
+    # never returns a point of it before it reaches the vehicle
+    chaser = SphereConfig(
+        shape="sphere", center=(0.0, -40.0, 30.0), radius=5.0, velocity=(0.0, 20.0, 0.0)
+    )
+    sc = small_scenario(
+        obstacles=[chaser],
+        controller={"method": "none"},
+        vehicle={"position": (0.0, 0.0, 30.0), "velocity": (0.0, 2.0, 0.0), "process_noise": 0.0},
+        goal={"position": (0.0, 500.0, 30.0)},
+    )
+    ep = simulate(sc, seed=0)
+    assert ep.collided and ep.collider == 0
+    assert ep.collider_sightings() == {"collider_pings": 0, "collider_last_seen_s": None}
+    calm = simulate(small_scenario(obstacles=[]), seed=0)
+    assert calm.collider == -1
+    assert calm.collider_sightings() == {"collider_pings": None, "collider_last_seen_s": None}

@@ -31,7 +31,9 @@ class Episode:
     points_velocity : (P, 3) the velocity perception gave each point and points_updates : (P,)
     how many estimates it rested on (its track's registrations; for a perception without
     tracks, the accepted whole-cloud estimates so far); ping_missing : (K,) bool, the steps
-    whose ping was dropped (``sonar.ping_dropout_rate``; the controller got points=None).
+    whose ping was dropped (``sonar.ping_dropout_rate``; the controller got points=None);
+    collider : the index in ``World.obstacles`` (the scenario's order) of the obstacle hit,
+    −1 without a collision.
     """
 
     scenario: ScenarioConfig
@@ -60,6 +62,7 @@ class Episode:
     points_updates: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     ping_missing: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=bool))
     explained: dict = field(default_factory=dict)  # step -> candidate grid (explain=True)
+    collider: int = -1
 
     @property
     def steps(self) -> int:
@@ -97,6 +100,7 @@ class Episode:
             "limit_violations": int(self.limit_violation_count.sum()),
             "branches": branches,
             **self.side_flips(),
+            **self.collider_sightings(),
             "wall_time": self.wall_time,
             **self.velocity_errors(),
         }
@@ -106,6 +110,18 @@ class Episode:
         in ``fallback`` (Lemma 1 for ``paper`` and ``evade3d``; ``vo-fallback``,
         ``dwa-fallback``); 0 for methods without such a test (``none``, ``apf``)."""
         return sum(str(b).endswith("fallback") for b in self.branch)
+
+    def collider_sightings(self) -> dict[str, int | float | None]:
+        """What the sonar had seen of the obstacle hit: ``collider_pings``, the pings with
+        a return from it (the colliding step's own included), and ``collider_last_seen_s``,
+        the time from the last of them to the colliding step's ping (0: seen at it; None
+        if never seen). Both None without a collision. A collision by an obstacle never
+        or barely seen is one the sonar, not the decision, left no way out of."""
+        if self.collider < 0:
+            return {"collider_pings": None, "collider_last_seen_s": None}
+        seen = np.unique(self.points_step[self.points_obstacle == self.collider])
+        last = float(self.time[-1] - self.time[seen[-1]]) if len(seen) else None
+        return {"collider_pings": len(seen), "collider_last_seen_s": last}
 
     def side_flips(self, min_offset: float = 1e-3) -> dict[str, int | float]:
         """Sign changes of the yaw offset (the command's yaw minus the previous one's, rad)
@@ -220,6 +236,7 @@ class StepResult:
     clearance: float  # m, true minimum distance to a surface along the segment
     collided: bool  # clearance < r_c
     reached_goal: bool  # not collided, and the segment passes within the goal tolerance
+    obstacle: int = -1  # index in World.obstacles of the one nearest along it (-1: none)
 
 
 def transition(
@@ -236,10 +253,10 @@ def transition(
     """
     dt = params.dt
     q_next = position + command * dt + process_noise(rng, params.process_noise)  # Eq. (28)
-    clearance = params.world.min_distance_along(position, q_next, time, time + dt)[0]
+    clearance, nearest = params.world.min_distance_along(position, q_next, time, time + dt)
     collided = bool(clearance < params.collision_radius)
     reached = not collided and reaches_goal(position, q_next, params.goal, params.goal_tolerance)
-    return StepResult(q_next, clearance, collided, reached)
+    return StepResult(q_next, clearance, collided, reached, int(nearest))
 
 
 def reaches_goal(a: FloatArray, b: FloatArray, goal: FloatArray, tolerance: float) -> bool:
@@ -300,6 +317,7 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None, explain: bool = 
     positions[0] = q
     reached = collided = False
     time_to_goal = None
+    collider = -1
     start = wallclock.perf_counter()
     k = 0
     while k < n_max:
@@ -336,7 +354,7 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None, explain: bool = 
         positions[k + 1] = q_next
         k += 1
         if moved.collided:
-            collided = True
+            collided, collider = True, moved.obstacle
             break
         if moved.reached_goal:
             reached, time_to_goal = True, k * dt
@@ -375,6 +393,7 @@ def simulate(scenario: ScenarioConfig, seed: int | None = None, explain: bool = 
         points_updates=np.concatenate(pts_upd) if pts else np.empty(0, dtype=np.int64),
         ping_missing=missing[:k].copy(),
         explained=_telling_steps(grids, branch[:k].astype(str), clearance[:k]),
+        collider=collider,
     )
 
 

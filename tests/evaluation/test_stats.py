@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from evade3d.evaluation.stats import clopper_pearson, summarize
+from evade3d.evaluation.stats import clopper_pearson, collider_sightings, summarize
 
 
 def test_clopper_pearson_known_values():
@@ -74,3 +74,21 @@ def test_fallback_share_is_fallback_steps_over_the_groups_steps():
     assert get["a"]["fallback_share"] == pytest.approx(10 / 40)  # pooled over steps
     assert get["b"]["fallback_share"] == 0.0
     assert get["all"]["fallback_share"] == pytest.approx(10 / 80)
+
+
+def test_collisions_are_split_by_what_the_sonar_saw_of_the_obstacle_hit():
+    def hit(method, cls, pings, last):
+        return {**_row(method, cls, 0, False, True), "collider_pings": pings,
+                "collider_last_seen_s": last}  # fmt: skip
+
+    rows = [hit("none", "a", 0, None), hit("none", "a", 2, 4.0), hit("none", "a", 7, 0.0)]
+    rows += [hit("none", "a", 1, 10.0), _row("none", "a", 1, True, False)]
+    rows += [hit("evade3d", "b", 3, 12.0)]
+    rows += [{**_row("evade3d", "a", 0, True, False), "collider_pings": None}]
+    got = collider_sightings(rows)
+    assert [(g["method"], g["class"]) for g in got] == [("none", "a"), ("evade3d", "b")]
+    a, b = got
+    assert (a["collisions"], a["never_seen"], a["glimpsed"], a["seen"]) == (4, 1, 2, 1)
+    assert a["median_last_seen_s"] == 4.0  # over the three seen: 4, 0, 10
+    assert (b["collisions"], b["glimpsed"], b["seen"], b["median_last_seen_s"]) == (1, 0, 1, 12.0)
+    assert collider_sightings([_row("none", "a", 0, True, False)]) == []

@@ -68,6 +68,21 @@ def test_fallback_steps_count_the_steps_without_an_accepted_command(serial):
     assert any(k > 0 for m, k, _ in per if m == "paper"), per
 
 
+def test_the_report_says_what_the_sonar_saw_of_each_obstacle_hit(serial):
+    files, episodes = serial
+    head, rows = episodes[0], episodes[1:]
+    col = {c: i for i, c in enumerate(head)}
+    hits = [r for r in rows if r[col["collided"]] == "1"]
+    assert hits, "the small sweep has collisions (none in the gap)"
+    assert all(r[col["collider_pings"]].isdigit() for r in hits)
+    assert all(r[col["collider_pings"]] == "" for r in rows if r[col["collided"]] == "0")
+    report = files["results.md"].decode()
+    assert "## What the sonar saw of the obstacles hit" in report
+    section = report.split("## What the sonar saw of the obstacles hit")[1].split("## ")[0]
+    lines = [x for x in section.splitlines() if x.startswith("| nominal |")]
+    assert sum(int(x.split("|")[4]) for x in lines) == len(hits)
+
+
 def test_identical_across_worker_counts(serial, tmp_path):
     assert _outputs(run_sweep(SPEC, workers=2), tmp_path) == serial
 

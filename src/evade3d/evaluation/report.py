@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from typing import Any
 
-from evade3d.evaluation.stats import ALL_CLASSES
+from evade3d.evaluation.stats import ALL_CLASSES, GLIMPSE_PINGS, collider_sightings
 
 
 def _inline_table(pairs: Sequence[tuple[str, Any]]) -> str:
@@ -105,6 +105,27 @@ def results_markdown(
                 f"| {_num(r['median_time_to_goal'])} | {_num(r['median_path_length'])} "
                 f"| {r['limit_violations']} | {_pct(r['side_flip_rate'])} "
                 f"| {_pct(r['fallback_share'])} | {_ratio(r['risk_ratio'])} |"
+            )
+    sightings = collider_sightings(row for row, _ in replays)
+    if sightings:
+        add("")
+        add("## What the sonar saw of the obstacles hit")
+        add("")
+        add(
+            "Per collision, the pings that returned a point of the obstacle hit: none, "
+            f"at most {GLIMPSE_PINGS} (fewer than a track's first velocity needs) or more; "
+            "and the median time from its last return to the colliding step."
+        )
+        add("")
+        add(
+            "| fault | method | class | collisions | never seen | glimpsed | seen | last seen (s) |"
+        )
+        add("|---|---|---|---:|---:|---:|---:|---:|")
+        for g in sightings:
+            add(
+                f"| {g['fault']} | {g['method']} | {g['class']} | {g['collisions']} "
+                f"| {g['never_seen']} | {g['glimpsed']} | {g['seen']} "
+                f"| {_num(g['median_last_seen_s'])} |"
             )
     add("")
     add("## Failed episodes")

@@ -14,6 +14,9 @@ Definitions (one episode = one row of ``episodes.csv``):
   (the episodes are paired: same scenario and simulation seed for every method); empty
   when ``none`` is not in the sweep, ``inf`` when ``none`` had no collision but the
   method had some, ``nan`` when neither had any.
+- what the sonar saw of the obstacle hit (``collider_sightings``): per collision, the
+  pings with a return from it; "glimpsed" is at most ``GLIMPSE_PINGS`` of them, fewer
+  than a track needs for its first velocity (three clouds).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 from scipy.stats import beta
 
 ALL_CLASSES = "all"
+GLIMPSE_PINGS = 2  # pings: a track's first velocity needs three clouds
 RESULT_COLUMNS = (
     "fault",
     "method",
@@ -146,3 +150,32 @@ def _risk_ratio(rate: float, rate_none: float | None) -> float | None:
     if rate_none == 0.0:
         return math.nan if rate == 0.0 else math.inf
     return rate / rate_none
+
+
+def collider_sightings(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Per (fault, method, class) with collisions, in the rows' order: how many, and how
+    many of the obstacles hit had returned no point (``never_seen``), at most
+    ``GLIMPSE_PINGS`` pings' (``glimpsed``) or more (``seen``), and the median time from
+    the last return to the colliding step over those seen at all
+    (``sim.Episode.collider_sightings``)."""
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
+    for r in rows:
+        if r["collided"]:
+            groups.setdefault((r["fault"], r["method"], r["class"]), []).append(r)
+    out = []
+    for (fault, method, cls), hits in groups.items():
+        pings = [int(r["collider_pings"]) for r in hits]
+        ages = [float(r["collider_last_seen_s"]) for r in hits if r["collider_pings"]]
+        out.append(
+            {
+                "fault": fault,
+                "method": method,
+                "class": cls,
+                "collisions": len(hits),
+                "never_seen": sum(p == 0 for p in pings),
+                "glimpsed": sum(0 < p <= GLIMPSE_PINGS for p in pings),
+                "seen": sum(p > GLIMPSE_PINGS for p in pings),
+                "median_last_seen_s": _median(ages),
+            }
+        )
+    return out

@@ -53,6 +53,8 @@ EPISODE_COLUMNS = (
     "avoiding_steps",
     "side_flips",
     "fallback_steps",
+    "collider_pings",
+    "collider_last_seen_s",
     "step_p95_ms",
 )
 TIMING_COLUMNS = ("step_p95_ms",)  # vary between runs; excluded from determinism checks
@@ -201,6 +203,7 @@ def run_task(task: Task, root_seed: int, params: EncounterParams | None = None) 
         "avoiding_steps": flips["avoiding_steps"],
         "side_flips": flips["side_flips"],
         "fallback_steps": ep.fallback_steps(),
+        **ep.collider_sightings(),  # what the sonar saw of the obstacle hit
         "step_p95_ms": float(np.percentile(ep.step_ms, 95)) if len(ep.step_ms) else math.nan,
     }
 
