@@ -165,7 +165,7 @@ def collider_sightings(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]
     out = []
     for (fault, method, cls), hits in groups.items():
         pings = [int(r["collider_pings"]) for r in hits]
-        ages = [float(r["collider_last_seen_s"]) for r in hits if r["collider_pings"]]
+        ages = [float(r["collider_last_seen_s"]) for r, p in zip(hits, pings, strict=True) if p > 0]
         out.append(
             {
                 "fault": fault,
