@@ -73,7 +73,7 @@ def test_the_report_says_what_the_sonar_saw_of_each_obstacle_hit(serial):
     head, rows = episodes[0], episodes[1:]
     col = {c: i for i, c in enumerate(head)}
     hits = [r for r in rows if r[col["collided"]] == "1"]
-    assert hits, "the small sweep has collisions (none in the gap)"
+    assert hits, "the small sweep has collisions (method none collides)"
     assert all(r[col["collider_pings"]].isdigit() for r in hits)
     assert all(r[col["collider_pings"]] == "" for r in rows if r[col["collided"]] == "0")
     report = files["results.md"].decode()
