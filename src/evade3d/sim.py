@@ -236,7 +236,7 @@ class StepResult:
     clearance: float  # m, true minimum distance to a surface along the segment
     collided: bool  # clearance < r_c
     reached_goal: bool  # not collided, and the segment passes within the goal tolerance
-    obstacle: int = -1  # index in World.obstacles of the one nearest along it (-1: none)
+    obstacle: int  # index in World.obstacles of the one nearest along it (-1: none)
 
 
 def transition(

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from evade3d.evaluation.stats import clopper_pearson, collider_sightings, summarize
+from evade3d.evaluation.stats import clopper_pearson, collisions_by_sighting, summarize
 
 
 def test_clopper_pearson_known_values():
@@ -85,10 +85,10 @@ def test_collisions_are_split_by_what_the_sonar_saw_of_the_obstacle_hit():
     rows += [hit("none", "a", 1, 10.0), _row("none", "a", 1, True, False)]
     rows += [hit("evade3d", "b", 3, 12.0)]
     rows += [{**_row("evade3d", "a", 0, True, False), "collider_pings": None}]
-    got = collider_sightings(rows)
+    got = collisions_by_sighting(rows)
     assert [(g["method"], g["class"]) for g in got] == [("none", "a"), ("evade3d", "b")]
     a, b = got
     assert (a["collisions"], a["never_seen"], a["glimpsed"], a["seen"]) == (4, 1, 2, 1)
     assert a["median_last_seen_s"] == 4.0  # over the three seen: 4, 0, 10
     assert (b["collisions"], b["glimpsed"], b["seen"], b["median_last_seen_s"]) == (1, 0, 1, 12.0)
-    assert collider_sightings([_row("none", "a", 0, True, False)]) == []
+    assert collisions_by_sighting([_row("none", "a", 0, True, False)]) == []

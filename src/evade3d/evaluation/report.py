@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from typing import Any
 
-from evade3d.evaluation.stats import ALL_CLASSES, GLIMPSE_PINGS, collider_sightings
+from evade3d.evaluation.stats import ALL_CLASSES, GLIMPSE_PINGS, collisions_by_sighting
 
 
 def _inline_table(pairs: Sequence[tuple[str, Any]]) -> str:
@@ -106,7 +106,7 @@ def results_markdown(
                 f"| {r['limit_violations']} | {_pct(r['side_flip_rate'])} "
                 f"| {_pct(r['fallback_share'])} | {_ratio(r['risk_ratio'])} |"
             )
-    sightings = collider_sightings(row for row, _ in replays)
+    sightings = collisions_by_sighting(row for row, _ in replays)
     if sightings:
         add("")
         add("## What the sonar saw of the obstacles hit")

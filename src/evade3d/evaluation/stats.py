@@ -14,7 +14,7 @@ Definitions (one episode = one row of ``episodes.csv``):
   (the episodes are paired: same scenario and simulation seed for every method); empty
   when ``none`` is not in the sweep, ``inf`` when ``none`` had no collision but the
   method had some, ``nan`` when neither had any.
-- what the sonar saw of the obstacle hit (``collider_sightings``): per collision, the
+- what the sonar saw of the obstacle hit (``collisions_by_sighting``): per collision, the
   pings with a return from it; "glimpsed" is at most ``GLIMPSE_PINGS`` of them, fewer
   than a track needs for its first velocity (three clouds).
 """
@@ -152,7 +152,7 @@ def _risk_ratio(rate: float, rate_none: float | None) -> float | None:
     return rate / rate_none
 
 
-def collider_sightings(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+def collisions_by_sighting(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Per (fault, method, class) with collisions, in the rows' order: how many, and how
     many of the obstacles hit had returned no point (``never_seen``), at most
     ``GLIMPSE_PINGS`` pings' (``glimpsed``) or more (``seen``), and the median time from
@@ -165,7 +165,7 @@ def collider_sightings(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]
     out = []
     for (fault, method, cls), hits in groups.items():
         pings = [int(r["collider_pings"]) for r in hits]
-        ages = [float(r["collider_last_seen_s"]) for r, p in zip(hits, pings, strict=True) if p > 0]
+        ages = [float(r["collider_last_seen_s"]) for r in hits if int(r["collider_pings"])]
         out.append(
             {
                 "fault": fault,
