@@ -43,3 +43,37 @@ def test_moving_point_on_collision_course_is_in_the_vo_and_a_slower_one_is_not()
     vel = np.array([[6.0, 0.0, 0.0]])
     cands = np.array([[0.0, 8.0, 0.0], [0.0, 4.0, 0.0], [0.0, -8.0, 0.0]])
     assert vo_counts(Q, cands, pts, vel, np.array([10.0])).tolist() == [1, 0, 0]
+
+
+def test_compiled_counts_equal_numpy_counts_on_random_problems():
+    rng = np.random.default_rng(7)
+    every = []
+    for _ in range(300):
+        n, m = int(rng.integers(1, 60)), int(rng.integers(1, 40))
+        q = rng.normal(size=3) * 20.0
+        pts = q + rng.normal(size=(n, 3)) * rng.uniform(5.0, 80.0)
+        vel = rng.normal(size=(n, 3)) * rng.uniform(0.0, 6.0) * (rng.random(n) < 0.6)[:, None]
+        cands = rng.normal(size=(m, 3)) * 8.0
+        cands[: m // 4] = vel[rng.integers(0, n, m // 4)]  # zero relative velocity rows
+        radii = rng.uniform(1.0, 15.0, n)
+        numpy_counts = vo_counts(q, cands, pts, vel, radii)
+        assert vo_counts(q, cands, pts, vel, radii, compiled=True).tolist() == (
+            numpy_counts.tolist()
+        )
+        every.append(numpy_counts / n)
+    share = np.concatenate(every)
+    assert 0.1 < np.mean(share == 0.0) < 0.9  # free candidates and blocked ones alike
+    assert np.mean((share > 0.0) & (share < 1.0)) > 0.1  # partly blocked ones too
+
+
+def test_vo_decides_the_same_with_the_compiled_counts():
+    pts = np.array([[0.0, 90.0, 10.0], [3.0, 95.0, 12.0], [-60.0, 130.0, 10.0]])
+    goal = np.array([0.0, 600.0, 10.0])
+    records = []
+    for implementation in ("compiled", "reference"):
+        config = ControllerConfig(method="vo", implementation=implementation)
+        records.append(Evader(controller=config).step(0.0, Q, V, pts, goal))
+    (cmd_c, rec_c), (cmd_r, rec_r) = records
+    assert rec_c.branch == rec_r.branch and rec_c.branch.startswith("vo")
+    assert cmd_c.tolist() == cmd_r.tolist()
+    assert rec_c.details["vo_count"] == rec_r.details["vo_count"]

@@ -15,6 +15,9 @@ the fewest VOs, ties broken by closeness to the goal command (branch ``vo-fallba
 The infinite horizon is the classic VO's known weakness, kept on purpose: any static
 surface whose extension the ray would eventually meet is forbidden, however far, so
 the method can find no admissible velocity facing a wall or a narrow window.
+
+The counts follow ``[controller] implementation``: a numba loop with ``compiled`` (the
+default), numpy with ``reference`` or ``fast``; the same counts either way.
 """
 
 from __future__ import annotations
@@ -49,14 +52,24 @@ def vo_counts(
     points: FloatArray,
     point_velocities: FloatArray,
     radii: FloatArray,
+    compiled: bool = False,
 ) -> np.ndarray:
-    """(m,) int: for each candidate velocity, the number of points whose VO contains it."""
+    """(m,) int: for each candidate velocity, the number of points whose VO contains it.
+    ``compiled``: the same counts from a numba loop (``_kernels.vo_counts``), without the
+    (candidates × points) arrays: with the dense sonar's ~10,000 points a step took
+    0.3-0.6 s in numpy."""
     m, n = len(candidates), len(points)
     if n == 0:
         return np.zeros(m, dtype=np.int64)
     rel = points - position
     r2 = radii * radii
     out = np.empty(m, dtype=np.int64)
+    if compiled:
+        from evade3d.baselines import _kernels  # numba: imported on first use only
+
+        c, v = (np.ascontiguousarray(a, dtype=float) for a in (candidates, point_velocities))
+        _kernels.vo_counts(c, np.ascontiguousarray(rel), v, np.ascontiguousarray(r2), out)
+        return out
     step = max(1, _CHUNK_ELEMENTS // n)
     for lo in range(0, m, step):
         u = candidates[lo : lo + step, None, :] - point_velocities[None, :, :]
@@ -67,7 +80,10 @@ def vo_counts(
 def decide(s: Situation) -> Decision:
     goal_cmd, goal_branch = goal_seeking(s)
     cands = feasible_candidates(s)  # row 0 is the goal command
-    counts = vo_counts(s.position, cands, s.points, s.point_velocities, s.point_radii)
+    compiled = s.config.implementation == "compiled"
+    counts = vo_counts(
+        s.position, cands, s.points, s.point_velocities, s.point_radii, compiled=compiled
+    )
     distance = np.linalg.norm(cands - goal_cmd, axis=1)
     free = np.flatnonzero(counts == 0)
     if len(free):
