@@ -218,10 +218,11 @@ def _command_modules():
     sets ``func(args) -> exit status`` on its parser. Imports stay inside ``func``."""
     from evade3d.bench import register as bench
     from evade3d.evaluation.command import register as sweep
+    from evade3d.evaluation.command import register_merge as merge
     from evade3d.interop.replay_cli import register as replay
     from evade3d.viewer.command import register as view
 
-    return [sweep, view, replay, bench]
+    return [sweep, merge, view, replay, bench]
 
 
 def main(argv: list[str] | None = None) -> int:

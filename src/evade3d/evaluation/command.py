@@ -1,7 +1,9 @@
 """``evade3d sweep``: methods × encounter classes × seeds, in parallel; see ``sweep.py``.
+``evade3d merge``: one report from sweeps of other methods on the same episodes; see
+``merge.py``.
 
-Exit status 0 once the sweep ran and its files are written (failed episodes are
-results, not errors), 2 on bad input.
+Exit status 0 once the sweep ran (or the merge read its folders) and the files are
+written (failed episodes are results, not errors), 2 on bad input.
 """
 
 from __future__ import annotations
@@ -89,5 +91,33 @@ def main(args: argparse.Namespace) -> int:
         f"{total} episodes in {result.wall_time:.1f} s ({result.episodes_per_second:.2f}/s, "
         f"{result.backend}, {result.workers} workers); {failed} failed\n"
         f"results in {files['markdown']}\n"
+    )
+    return 0
+
+
+def register_merge(subparsers) -> None:
+    p = subparsers.add_parser(
+        "merge",
+        help="one sweep report from sweep folders of other methods on the same episodes",
+        description="one sweep report from the folders of sweeps of other methods on the same "
+        "episodes (the same classes, episodes, faults, root seed and encounter parameters)",
+    )
+    p.add_argument("sweeps", nargs="+", type=Path, metavar="SWEEP_DIR", help="sweep folders")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=merge_main)
+
+
+def merge_main(args: argparse.Namespace) -> int:
+    from evade3d.evaluation.merge import merge, read_sweep
+    from evade3d.evaluation.sweep import write_outputs
+
+    parts = [read_sweep(folder) for folder in args.sweeps]  # every folder valid first
+    result = merge(parts, [str(folder) for folder in args.sweeps])
+    command = "evade3d " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
+    files = write_outputs(result, args.out, command=command, figures=not args.no_figures)
+    sys.stdout.write(
+        f"{len(result.rows)} episodes of {', '.join(result.spec.methods)} from "
+        f"{len(parts)} sweeps\nresults in {files['markdown']}\n"
     )
     return 0

@@ -366,6 +366,19 @@ def write_csv(path: Path, columns: Sequence[str], rows: Iterable[dict]) -> None:
             w.writerow([_cell(r[c]) for c in columns])
 
 
+def spec_record(spec: SweepSpec) -> dict[str, Any]:
+    """``sweep.json``: what the sweep ran, enough to rebuild its ``SweepSpec``
+    (``merge.read_sweep``)."""
+    return {
+        "methods": list(spec.methods),
+        "classes": list(spec.classes),
+        "episodes": spec.episodes,
+        "root_seed": spec.root_seed,
+        "faults": list(spec.faults),
+        "params": asdict(spec.params),
+    }
+
+
 def failed(row: dict) -> bool:
     return bool(row["collided"] or not row["reached_goal"])
 
@@ -387,6 +400,7 @@ def write_outputs(
         "markdown": out_dir / "results.md",
         "failures": out_dir / "failures.txt",
         "timing": out_dir / "timing.json",
+        "spec": out_dir / "sweep.json",
     }
     write_csv(files["episodes"], EPISODE_COLUMNS, result.rows)
     table = stats.summarize(result.rows, spec.methods, spec.classes, spec.faults)
@@ -417,6 +431,7 @@ def write_outputs(
         "params": asdict(spec.params),
     }
     files["timing"].write_text(json.dumps(timing, indent=2) + "\n", encoding="utf-8")
+    files["spec"].write_text(json.dumps(spec_record(spec), indent=2) + "\n", encoding="utf-8")
     if figures:
         from evade3d.evaluation.plots import save_sweep_figures
 
