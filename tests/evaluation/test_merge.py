@@ -103,6 +103,8 @@ def test_a_changed_seed_is_caught_as_other_scenarios(folders, tmp_path):
         ("a row missing", r"episodes\.csv: 3 rows for the 4 episodes"),
         ("a column missing", r"episodes\.csv: columns .*; expected"),
         ("no root seed", r"sweep\.json: missing key\(s\) root_seed"),
+        ("params a number", r"sweep\.json: params = 5, not an object"),
+        ("an unknown param", r"sweep\.json: .*unexpected keyword argument 'speed'"),
     ],
 )
 def test_a_damaged_folder_is_named_with_what_is_wrong(folders, tmp_path, damage, message, capsys):
@@ -120,6 +122,10 @@ def test_a_damaged_folder_is_named_with_what_is_wrong(folders, tmp_path, damage,
         lines = [",".join(line.split(",")[:-1]) for line in lines]
     elif damage == "no root seed":
         del spec["root_seed"]
+    elif damage == "params a number":
+        spec["params"] = 5
+    elif damage == "an unknown param":
+        spec["params"]["speed"] = 1.0
     (tmp_path / "episodes.csv").write_text("\n".join(lines) + "\n")
     (tmp_path / "sweep.json").write_text(json.dumps(spec))
     if damage == "no sweep.json":

@@ -52,17 +52,22 @@ _PARSE: dict[str, Callable[[str], Any]] = {
 
 def _read_json(path: Path) -> dict[str, Any]:
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        record = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(f"{path}: not found (a folder written by `evade3d sweep`?)") from None
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: not JSON ({exc})") from None
+    if not isinstance(record, dict):
+        raise InputError(f"{path}: a JSON object expected, found {type(record).__name__}")
+    return record
 
 
 def _spec(record: dict[str, Any], path: Path) -> SweepSpec:
     missing = [k for k in ("methods", *_SHARED) if k not in record]
     if missing:
         raise InputError(f"{path}: missing key(s) {', '.join(missing)}")
+    if not isinstance(record["params"], dict):
+        raise InputError(f"{path}: params = {record['params']!r}, not an object")
     try:
         params = EncounterParams(
             **{k: tuple(v) if isinstance(v, list) else v for k, v in record["params"].items()}
