@@ -12,6 +12,7 @@ but its command line and timing.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -167,14 +168,7 @@ def merge(parts: Sequence[SweepResult], names: Sequence[str] | None = None) -> S
                     f"{name}: {key[1]} episode {key[2]} ({key[0]}) has seed {r['seed']}, "
                     f"{where} {seed}: not the same scenarios"
                 )
-    spec = SweepSpec(
-        methods=tuple(owner),
-        classes=first.classes,
-        episodes=first.episodes,
-        root_seed=first.root_seed,
-        faults=first.faults,
-        params=first.params,
-    )
+    spec = dataclasses.replace(first, methods=tuple(owner))  # the rest is shared
     rows = sorted((r for part in parts for r in part.rows), key=spec.order)
     wall = sum(part.wall_time for part in parts)
     backend = "merged: " + ", ".join(p.backend for p in parts)
