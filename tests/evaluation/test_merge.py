@@ -59,8 +59,8 @@ def test_a_merge_reports_what_one_sweep_of_both_methods_reports(folders):
         assert (out / name).read_bytes() == (both / name).read_bytes(), name
     assert _report(out / "results.md") == _report(both / "results.md")
     assert _without_timing(out / "episodes.csv") == _without_timing(both / "episodes.csv")
-    failures = sorted(p.name for p in (both / "failures").iterdir())
-    assert failures and sorted(p.name for p in (out / "failures").iterdir()) == failures
+    failures = {p.name: p.read_bytes() for p in (both / "failures").iterdir()}
+    assert failures and {p.name: p.read_bytes() for p in (out / "failures").iterdir()} == failures
     assert json.loads((out / "sweep.json").read_text()) == json.loads(
         (both / "sweep.json").read_text()
     )
