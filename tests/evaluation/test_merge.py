@@ -10,6 +10,7 @@ from evade3d.errors import InputError
 from evade3d.evaluation.encounters import EncounterParams
 from evade3d.evaluation.merge import merge, read_sweep
 from evade3d.evaluation.sweep import TIMING_COLUMNS, SweepSpec, run_sweep, write_outputs
+from tests.evaluation.test_sweep import _without_timing
 
 SMALL = EncounterParams(course_length=200.0, max_time=40.0)
 BOTH = SweepSpec(
@@ -24,12 +25,6 @@ BOTH = SweepSpec(
 def _written(spec, out):
     write_outputs(run_sweep(spec, workers=1), out, command="test", figures=False)
     return out
-
-
-def _without_timing(path):
-    lines = path.read_text(encoding="utf-8").splitlines()
-    keep = [i for i, c in enumerate(lines[0].split(",")) if c not in TIMING_COLUMNS]
-    return [[line.split(",")[i] for i in keep] for line in lines]
 
 
 def _report(path):

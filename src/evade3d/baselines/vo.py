@@ -68,7 +68,7 @@ def vo_counts(
         from evade3d.baselines import _kernels  # numba: imported on first use only
 
         c, v = (np.ascontiguousarray(a, dtype=float) for a in (candidates, point_velocities))
-        _kernels.vo_counts(c, np.ascontiguousarray(rel), v, np.ascontiguousarray(r2), out)
+        _kernels.vo_counts(c, rel, v, r2, out)  # rel, r2: new arrays, contiguous
         return out
     step = max(1, _CHUNK_ELEMENTS // n)
     for lo in range(0, m, step):

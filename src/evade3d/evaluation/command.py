@@ -18,6 +18,11 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(n.strip() for n in text.split(",") if n.strip())
 
 
+def _command_line() -> str:
+    """This process's command line, for the report (empty when there is none)."""
+    return "evade3d " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
+
+
 def register(subparsers) -> None:
     from evade3d.cli import add_controller_option
 
@@ -84,7 +89,7 @@ def main(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=Progress(total, enabled=not args.no_progress),
     )
-    command = "evade3d " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
+    command = _command_line()
     files = write_outputs(result, args.out, command=command, figures=not args.no_figures)
     failed = sum(1 for r in result.rows if r["collided"] or not r["reached_goal"])
     sys.stdout.write(
@@ -114,7 +119,7 @@ def merge_main(args: argparse.Namespace) -> int:
 
     parts = [read_sweep(folder) for folder in args.sweeps]  # every folder valid first
     result = merge(parts, [str(folder) for folder in args.sweeps])
-    command = "evade3d " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
+    command = _command_line()
     files = write_outputs(result, args.out, command=command, figures=not args.no_figures)
     sys.stdout.write(
         f"{len(result.rows)} episodes of {', '.join(result.spec.methods)} from "

@@ -40,9 +40,9 @@ def _optional(parse: Callable[[str], Any]) -> Callable[[str], Any]:
 _PARSE: dict[str, Callable[[str], Any]] = {
     **dict.fromkeys(("fault", "method", "class", "outcome"), str),
     **dict.fromkeys(
-        ("episode", "seed", "steps", "limit_violations", "avoiding_steps", "side_flips"), int
+        "episode seed steps limit_violations avoiding_steps side_flips fallback_steps".split(),
+        int,
     ),
-    "fallback_steps": int,
     **dict.fromkeys(("reached_goal", "collided", "near_miss"), _flag),
     **dict.fromkeys(("min_clearance", "path_length", "step_p95_ms"), float),
     "time_to_goal": _optional(float),
